@@ -1,0 +1,94 @@
+"""The errors rworld raises, one tree for the core and the service.
+
+Every error carries a stable machine ``code`` (it becomes the ``code`` of the
+problem-details body) and a message that says what is wrong and what would be
+right. ``api/errors.py`` maps the tree to HTTP once::
+
+    RworldError
+    ├── NotFoundError                        404  unknown world, node, feature
+    ├── ConflictError                        409
+    │   ├── DuplicateNameError                    a name already taken
+    │   ├── AffixmentCycleError                   an attach that would close a loop
+    │   ├── HasChildrenError                      delete of a node that still has children
+    │   └── StaleVersionError                     409, or 412 when the client sent If-Match
+    └── InputError (also a ValueError)       422
+        ├── InvalidGeometryError                  NaN, wrong shape, not a rigid transform
+        ├── DegenerateGeometryError               collinear points, parallel planes, ...
+        ├── UnderdeterminedError                  too few equations / contacts
+        └── NotConvergedError                     an iterative method did not converge
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+
+class RworldError(Exception):
+    """Base of every error rworld raises on purpose."""
+
+    code = "rworld_error"
+    title = "rworld error"
+
+    def __init__(self, message: str, **extra: Any) -> None:
+        super().__init__(message)
+        self.message = message
+        # Extra members of the problem-details body (e.g. the names left free).
+        self.extra = extra
+
+    def __str__(self) -> str:
+        return self.message
+
+
+class NotFoundError(RworldError):
+    code = "not_found"
+    title = "Not found"
+
+
+class ConflictError(RworldError):
+    code = "conflict"
+    title = "Conflict"
+
+
+class DuplicateNameError(ConflictError):
+    code = "duplicate_name"
+    title = "Name already taken"
+
+
+class AffixmentCycleError(ConflictError):
+    code = "affixment_cycle"
+    title = "Affixment cycle"
+
+
+class HasChildrenError(ConflictError):
+    code = "has_children"
+    title = "Node has children"
+
+
+class StaleVersionError(ConflictError):
+    code = "stale_version"
+    title = "Stale version"
+
+
+class InputError(RworldError, ValueError):
+    code = "invalid_input"
+    title = "Invalid input"
+
+
+class InvalidGeometryError(InputError):
+    code = "invalid_geometry"
+    title = "Invalid geometry"
+
+
+class DegenerateGeometryError(InputError):
+    code = "degenerate_geometry"
+    title = "Degenerate geometry"
+
+
+class UnderdeterminedError(InputError):
+    code = "underdetermined"
+    title = "Under-determined problem"
+
+
+class NotConvergedError(InputError):
+    code = "not_converged"
+    title = "Not converged"

@@ -1,0 +1,35 @@
+"""The numerical tolerances of rworld, in one place.
+
+Lengths are in metres, angles in radians. Every comparison against a small
+number in the core goes through a name defined here, so a change of policy is
+one edit and a reader sees why each value was chosen.
+"""
+
+from __future__ import annotations
+
+#: A rotation block R with max |RᵀR − I| above this is refused as not a rotation;
+#: below it, R is re-orthonormalised (the contract of API.md / issue 2).
+ROTATION_ORTHONORMALITY = 1e-6
+
+#: |det R − 1| allowed before re-orthonormalisation (a reflection has det −1).
+ROTATION_DETERMINANT = 1e-6
+
+#: The last row of a homogeneous transform must be (0, 0, 0, 1) to this.
+HOMOGENEOUS_ROW = 1e-9
+
+#: Quaternions must have a norm within this of 1 before normalisation... or
+#: be at least this far from zero (a zero quaternion has no rotation).
+QUATERNION_MIN_NORM = 1e-9
+
+#: Relative length below which a vector is treated as zero (a direction from it is refused).
+ZERO_LENGTH = 1e-12
+
+#: Singular-value ratio below which a geometric configuration counts as degenerate
+#: (collinear points for a plane, parallel directions for a frame).
+DEGENERATE_RATIO = 1e-9
+
+#: Iterative geometric fits stop when the step is below this (metres, relative to scale).
+FIT_STEP = 1e-13
+
+#: ... or after this many iterations, raising NotConvergedError.
+FIT_MAX_ITERATIONS = 200
