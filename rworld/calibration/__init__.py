@@ -1,0 +1,1 @@
+"""Calibration: frames from measured features, auxiliary-frame conditions, the fixture solver."""
