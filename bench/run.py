@@ -17,9 +17,7 @@ HERE = Path(__file__).parent
 
 
 def discover(filters: list[str]) -> list[str]:
-    names = sorted(
-        m.name for m in pkgutil.iter_modules([str(HERE)]) if m.name.startswith("bench_")
-    )
+    names = sorted(m.name for m in pkgutil.iter_modules([str(HERE)]) if m.name.startswith("bench_"))
     return [n for n in names if not filters or any(f in n for f in filters)]
 
 

@@ -209,7 +209,9 @@ def stack_points(points: Sequence[ArrayLike], what: str = "points") -> Array:
     """
     array = np.asarray(points, dtype=float) if len(points) else np.zeros((0, 3))
     if array.ndim != 2 or array.shape[1] != 3:
-        raise InvalidGeometryError(f"{what} must be a list of [x, y, z] triples, got shape {array.shape}")
+        raise InvalidGeometryError(
+            f"{what} must be a list of [x, y, z] triples, got shape {array.shape}"
+        )
     if not np.all(np.isfinite(array)):
         raise InvalidGeometryError(f"{what} contain NaN or infinite values; give finite numbers")
     return array
