@@ -314,14 +314,17 @@ class WorldTree:
             changes["nominal_pose"] = T.copy()
         return self._replace(node.changed(**changes))
 
-    def set_nominal_pose(self, name: str, pose: Array) -> list[Node]:
-        """Set the nominal ``T_parent_name`` without touching the current pose."""
+    def edit(
+        self, name: str, properties: Properties | None = None, nominal_pose: Array | None = None
+    ) -> list[Node]:
+        """Replace ``name``'s properties and/or nominal ``T_parent_name`` in one change."""
         node = self.node(name)
-        return self._replace(node.changed(nominal_pose=as_pose(pose, "nominal pose")))
-
-    def set_properties(self, name: str, properties: Properties) -> list[Node]:
-        """Replace the kind-specific properties of ``name``."""
-        return self._replace(self.node(name).changed(properties=properties))
+        changes: dict[str, object] = {}
+        if properties is not None:
+            changes["properties"] = properties
+        if nominal_pose is not None:
+            changes["nominal_pose"] = as_pose(nominal_pose, "nominal pose")
+        return self._replace(node.changed(**changes))
 
     def attach(
         self,

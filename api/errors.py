@@ -1,0 +1,119 @@
+"""The one mapping from rworld's error tree to HTTP problem details (RFC 9457)."""
+
+from __future__ import annotations
+
+import logging
+import uuid
+from typing import Any
+
+from fastapi import FastAPI, Request
+from fastapi.encoders import jsonable_encoder
+from fastapi.exceptions import RequestValidationError
+from fastapi.responses import JSONResponse
+from starlette.exceptions import HTTPException as StarletteHTTPException
+
+from rworld.errors import (
+    ConflictError,
+    InputError,
+    NotFoundError,
+    RworldError,
+    StaleVersionError,
+)
+
+log = logging.getLogger("rworld.api")
+
+PROBLEM_JSON = "application/problem+json"
+TYPE_BASE = "https://rworld.dev/problems/"
+
+
+def status_of(error: RworldError) -> int:
+    if isinstance(error, NotFoundError):
+        return 404
+    if isinstance(error, StaleVersionError) and error.extra.get("precondition"):
+        return 412
+    if isinstance(error, ConflictError):
+        return 409
+    if isinstance(error, InputError):
+        return 422
+    return 400
+
+
+def problem(
+    status: int, title: str, detail: str, code: str, instance: str | None, **extra: Any
+) -> JSONResponse:
+    body = {
+        "type": TYPE_BASE + code,
+        "title": title,
+        "status": status,
+        "detail": detail,
+        "code": code,
+        "instance": instance,
+        **extra,
+    }
+    return JSONResponse(jsonable_encoder(body), status_code=status, media_type=PROBLEM_JSON)
+
+
+def _extra(error: RworldError) -> dict[str, Any]:
+    return {k: v for k, v in error.extra.items() if k != "precondition"}
+
+
+async def on_rworld_error(request: Request, exc: Exception) -> JSONResponse:
+    assert isinstance(exc, RworldError)
+    return problem(
+        status_of(exc), exc.title, exc.message, exc.code, request.url.path, **_extra(exc)
+    )
+
+
+def describe_validation_errors(errors: list[dict[str, Any]]) -> str:
+    parts = []
+    for err in errors[:10]:
+        where = ".".join(str(p) for p in err.get("loc", ()) if p != "body") or "body"
+        parts.append(f"{where}: {err.get('msg', 'invalid')}")
+    more = f" (and {len(errors) - 10} more)" if len(errors) > 10 else ""
+    return "; ".join(parts) + more
+
+
+async def on_validation_error(request: Request, exc: Exception) -> JSONResponse:
+    assert isinstance(exc, RequestValidationError)
+    errors = [
+        {"loc": list(e.get("loc", ())), "msg": e.get("msg"), "type": e.get("type")}
+        for e in exc.errors()
+    ]
+    return problem(
+        422,
+        "Invalid request",
+        describe_validation_errors(errors),
+        "validation_error",
+        request.url.path,
+        errors=errors,
+    )
+
+
+async def on_http_error(request: Request, exc: Exception) -> JSONResponse:
+    assert isinstance(exc, StarletteHTTPException)
+    codes = {404: "not_found", 405: "method_not_allowed", 413: "payload_too_large"}
+    code = codes.get(exc.status_code, "http_error")
+    response = problem(exc.status_code, str(exc.detail), str(exc.detail), code, request.url.path)
+    if exc.headers:
+        response.headers.update(exc.headers)
+    return response
+
+
+async def on_unexpected_error(request: Request, exc: Exception) -> JSONResponse:
+    request_id = uuid.uuid4().hex
+    log.exception("unhandled error %s on %s %s", request_id, request.method, request.url.path)
+    return problem(
+        500,
+        "Internal error",
+        f"the service failed unexpectedly; report request id {request_id}",
+        "internal_error",
+        request.url.path,
+        request_id=request_id,
+    )
+
+
+def install(app: FastAPI) -> None:
+    app.add_exception_handler(RworldError, on_rworld_error)
+    app.add_exception_handler(RequestValidationError, on_validation_error)
+    app.add_exception_handler(StarletteHTTPException, on_http_error)
+    app.add_exception_handler(Exception, on_unexpected_error)

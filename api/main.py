@@ -1,0 +1,65 @@
+"""The application factory. Nothing happens at import time: ``create_app(settings)``
+builds the engine, the cache and the routes."""
+
+from __future__ import annotations
+
+from collections.abc import AsyncIterator
+from contextlib import asynccontextmanager
+
+from fastapi import FastAPI
+from fastapi.middleware.cors import CORSMiddleware
+
+from api import errors
+from api.limits import BodySizeLimit
+from api.persistence import db
+from api.routers import health, nodes, worlds
+from api.services.store import TreeCache
+from api.settings import Settings
+from rworld import __version__
+
+API_PREFIX = "/api/v1"
+
+DESCRIPTION = """
+The world model of a robot workcell: devices, objects, sensors and frames in a
+tree of rigid and non-rigid affixments, calibrated from touch measurements.
+
+* Poses are `{"matrix": 4×4 row-major}` or `{"position", "quaternion": [x, y, z, w]}`;
+  metres and radians. `GET /worlds/{world}/poses/{b}?relative_to={a}` returns `T_a_b`.
+* Errors are RFC 9457 problem details with a stable `code`.
+"""
+
+
+def create_app(settings: Settings | None = None) -> FastAPI:
+    settings = settings or Settings.from_env()
+    if settings.migrate_on_start:
+        db.upgrade(settings.database_url)
+    engine = db.make_engine(settings.database_url, settings.sqlite_busy_timeout_ms)
+
+    @asynccontextmanager
+    async def lifespan(_app: FastAPI) -> AsyncIterator[None]:
+        yield
+        engine.dispose()
+
+    app = FastAPI(
+        title="rworld",
+        version=__version__,
+        description=DESCRIPTION,
+        lifespan=lifespan,
+    )
+    app.state.settings = settings
+    app.state.engine = engine
+    app.state.sessionmaker = db.make_sessionmaker(engine)
+    app.state.tree_cache = TreeCache()
+    errors.install(app)
+    for router in (health.router, worlds.router, nodes.router):
+        app.include_router(router, prefix=API_PREFIX)
+    if settings.cors_origins:
+        app.add_middleware(
+            CORSMiddleware,
+            allow_origins=list(settings.cors_origins),
+            allow_methods=["*"],
+            allow_headers=["*"],
+            expose_headers=["ETag", "Location"],
+        )
+    app.add_middleware(BodySizeLimit, max_bytes=settings.max_body_bytes)
+    return app

@@ -1,0 +1,157 @@
+"""Queries and writes of worlds and nodes, in the caller's session and transaction."""
+
+from __future__ import annotations
+
+from collections.abc import Iterable
+from dataclasses import dataclass
+from datetime import datetime
+
+from sqlalchemy import delete, func, insert, select, update
+from sqlalchemy.exc import IntegrityError
+from sqlalchemy.orm import Session
+
+from api.persistence.mappers import node_from_values, node_values
+from api.persistence.tables import NodeRow, WorldRow, utcnow
+from rworld.errors import DuplicateNameError, NotFoundError
+from rworld.model.tree import Node, WorldTree
+
+
+@dataclass(frozen=True)
+class WorldRecord:
+    id: int
+    name: str
+    revision: int
+    created_at: datetime
+    updated_at: datetime
+
+
+_WORLD_COLUMNS = (
+    WorldRow.id,
+    WorldRow.name,
+    WorldRow.revision,
+    WorldRow.created_at,
+    WorldRow.updated_at,
+)
+
+
+def find_world(session: Session, name: str) -> WorldRecord:
+    """The world called ``name``.
+
+    Raises
+    ------
+    NotFoundError
+        If there is none.
+    """
+    row = session.execute(select(*_WORLD_COLUMNS).where(WorldRow.name == name)).one_or_none()
+    if row is None:
+        raise NotFoundError(f"no world {name!r}; create it with POST /api/v1/worlds")
+    return WorldRecord(*row)
+
+
+def world_revision(session: Session, name: str) -> tuple[int, int]:
+    """(id, revision) of the world called ``name``: the cheap freshness check of a lookup."""
+    row = session.execute(
+        select(WorldRow.id, WorldRow.revision).where(WorldRow.name == name)
+    ).one_or_none()
+    if row is None:
+        raise NotFoundError(f"no world {name!r}; create it with POST /api/v1/worlds")
+    return row[0], row[1]
+
+
+def claim_world(session: Session, name: str) -> WorldRecord:
+    """Increment the world's revision first thing in a write transaction.
+
+    The UPDATE takes the database's write lock (SQLite) or the row lock
+    (PostgreSQL), so writers to one world are serialised and no update is lost;
+    a refused request rolls the increment back.
+    """
+    result = session.execute(
+        update(WorldRow)
+        .where(WorldRow.name == name)
+        .values(revision=WorldRow.revision + 1, updated_at=utcnow())
+    )
+    if result.rowcount == 0:  # type: ignore[attr-defined]
+        raise NotFoundError(f"no world {name!r}; create it with POST /api/v1/worlds")
+    return find_world(session, name)
+
+
+def list_worlds(session: Session) -> list[tuple[WorldRecord, int]]:
+    """Every world with its node count, by name."""
+    counts = select(NodeRow.world_id, func.count().label("n")).group_by(NodeRow.world_id).subquery()
+    rows = session.execute(
+        select(*_WORLD_COLUMNS, func.coalesce(counts.c.n, 0))
+        .outerjoin(counts, counts.c.world_id == WorldRow.id)
+        .order_by(WorldRow.name)
+    ).all()
+    return [(WorldRecord(*row[:5]), row[5]) for row in rows]
+
+
+def count_nodes(session: Session, world_id: int) -> int:
+    return session.execute(
+        select(func.count()).select_from(NodeRow).where(NodeRow.world_id == world_id)
+    ).scalar_one()
+
+
+def create_world(session: Session, name: str) -> WorldRecord:
+    """Insert a world.
+
+    Raises
+    ------
+    DuplicateNameError
+        If the name is taken.
+    """
+    exists = session.execute(select(WorldRow.id).where(WorldRow.name == name)).first()
+    if exists is not None:
+        raise DuplicateNameError(f"a world called {name!r} already exists; pick another name")
+    now = utcnow()
+    session.execute(insert(WorldRow).values(name=name, revision=0, created_at=now, updated_at=now))
+    return find_world(session, name)
+
+
+def delete_world(session: Session, world_id: int) -> None:
+    session.execute(delete(WorldRow).where(WorldRow.id == world_id))
+
+
+_NODE_COLUMNS = (
+    NodeRow.name,
+    NodeRow.parent_name,
+    NodeRow.kind,
+    NodeRow.affixment,
+    NodeRow.pose,
+    NodeRow.nominal_pose,
+    NodeRow.properties,
+    NodeRow.version,
+)
+
+
+def load_tree(session: Session, world: WorldRecord | tuple[int, int]) -> WorldTree:
+    """The whole tree of a world at its stored revision."""
+    world_id, revision = (world.id, world.revision) if isinstance(world, WorldRecord) else world
+    rows = session.execute(select(*_NODE_COLUMNS).where(NodeRow.world_id == world_id)).mappings()
+    return WorldTree((node_from_values(r) for r in rows), revision=revision)
+
+
+def insert_nodes(session: Session, world_id: int, nodes: Iterable[Node]) -> None:
+    """Insert nodes in one statement (executemany)."""
+    now = utcnow()
+    values = [{**node_values(n), "world_id": world_id, "created_at": now} for n in nodes]
+    if values:
+        try:
+            session.execute(insert(NodeRow), values)
+        except IntegrityError as exc:  # a concurrent writer took a name first
+            raise DuplicateNameError(f"a node name is already taken: {exc.orig}") from exc
+
+
+def update_nodes(session: Session, world_id: int, nodes: Iterable[Node]) -> None:
+    """Write the stored state of changed nodes, one UPDATE per node."""
+    for node in nodes:
+        session.execute(
+            update(NodeRow)
+            .where(NodeRow.world_id == world_id, NodeRow.name == node.name)
+            .values(**node_values(node))
+        )
+
+
+def delete_node(session: Session, world_id: int, name: str) -> None:
+    """Delete a node row; the database cascades down its subtree."""
+    session.execute(delete(NodeRow).where(NodeRow.world_id == world_id, NodeRow.name == name))

@@ -1,0 +1,81 @@
+"""The database schema: SQLAlchemy 2 rows. Alembic owns its evolution (``migrations/``).
+
+Nodes reference their parent by name within their world through a composite
+foreign key ``(world_id, parent_name) -> node(world_id, name)``: a batch of
+nodes can be inserted in one statement, re-parenting is one column, and a
+delete cascades down the subtree. ``parent_name`` NULL means the world root.
+"""
+
+from __future__ import annotations
+
+from datetime import UTC, datetime
+from typing import Any
+
+from sqlalchemy import (
+    JSON,
+    DateTime,
+    ForeignKey,
+    ForeignKeyConstraint,
+    Integer,
+    MetaData,
+    String,
+    UniqueConstraint,
+)
+from sqlalchemy.orm import DeclarativeBase, Mapped, mapped_column
+
+NAMING_CONVENTION = {
+    "ix": "ix_%(column_0_label)s",
+    "uq": "uq_%(table_name)s_%(column_0_N_name)s",
+    "ck": "ck_%(table_name)s_%(constraint_name)s",
+    "fk": "fk_%(table_name)s_%(column_0_N_name)s_%(referred_table_name)s",
+    "pk": "pk_%(table_name)s",
+}
+
+
+def utcnow() -> datetime:
+    return datetime.now(UTC)
+
+
+class Base(DeclarativeBase):
+    metadata = MetaData(naming_convention=NAMING_CONVENTION)
+
+
+class WorldRow(Base):
+    __tablename__ = "world"
+
+    id: Mapped[int] = mapped_column(Integer, primary_key=True)
+    name: Mapped[str] = mapped_column(String(128), unique=True)
+    revision: Mapped[int] = mapped_column(Integer, default=0)
+    created_at: Mapped[datetime] = mapped_column(DateTime(timezone=True), default=utcnow)
+    updated_at: Mapped[datetime] = mapped_column(
+        DateTime(timezone=True), default=utcnow, onupdate=utcnow
+    )
+
+
+class NodeRow(Base):
+    __tablename__ = "node"
+    __table_args__ = (
+        UniqueConstraint("world_id", "name"),
+        ForeignKeyConstraint(
+            ["world_id", "parent_name"],
+            ["node.world_id", "node.name"],
+            ondelete="CASCADE",
+            onupdate="CASCADE",
+        ),
+    )
+
+    id: Mapped[int] = mapped_column(Integer, primary_key=True)
+    world_id: Mapped[int] = mapped_column(ForeignKey("world.id", ondelete="CASCADE"), index=True)
+    name: Mapped[str] = mapped_column(String(128))
+    parent_name: Mapped[str | None] = mapped_column(String(128), nullable=True)
+    kind: Mapped[str] = mapped_column(String(16))
+    affixment: Mapped[str] = mapped_column(String(16))
+    # 16 floats, row-major T_parent_node; JSON round-trips doubles exactly.
+    pose: Mapped[list[float]] = mapped_column(JSON)
+    nominal_pose: Mapped[list[float]] = mapped_column(JSON)
+    properties: Mapped[dict[str, Any]] = mapped_column(JSON, default=dict)
+    version: Mapped[int] = mapped_column(Integer, default=1)
+    created_at: Mapped[datetime] = mapped_column(DateTime(timezone=True), default=utcnow)
+    updated_at: Mapped[datetime] = mapped_column(
+        DateTime(timezone=True), default=utcnow, onupdate=utcnow
+    )

@@ -1,0 +1,218 @@
+"""Nodes of a world's tree: create, batch, get, patch, delete, move, attach, detach,
+pose lookups and the tree."""
+
+from __future__ import annotations
+
+from typing import Annotated, Any
+
+from fastapi import APIRouter, Query, Response, status
+
+from api.deps import CacheDep, IfMatch, SessionDep
+from api.schemas.common import Problem
+from api.schemas.nodes import (
+    AttachRequest,
+    DeleteOut,
+    KindName,
+    MoveOut,
+    MoveRequest,
+    NodeBatch,
+    NodeBatchOut,
+    NodeCreate,
+    NodeOut,
+    NodePatch,
+    PoseLookup,
+    TreeOut,
+)
+from api.services import nodes as service
+from rworld.model.tree import Node
+
+router = APIRouter(prefix="/worlds/{world}", tags=["nodes"])
+
+ERRORS: dict[int | str, dict[str, Any]] = {
+    404: {"model": Problem, "description": "Unknown world or node"},
+    409: {"model": Problem, "description": "Conflict: taken name, cycle, children, stale version"},
+    412: {"model": Problem, "description": "If-Match names a stale version"},
+    422: {"model": Problem, "description": "Invalid input: NaN, not a rigid transform, ..."},
+}
+
+
+def _node(body: NodeCreate) -> Node:
+    return service.build_node(
+        body.name,
+        body.kind,
+        body.parent,
+        body.affixment,
+        None if body.pose is None else body.pose.to_array(f"pose of {body.name!r}"),
+        None if body.nominal_pose is None else body.nominal_pose.to_array("nominal pose"),
+        body.properties(),
+    )
+
+
+def _etag(response: Response, node: dict[str, Any]) -> dict[str, Any]:
+    response.headers["ETag"] = f'"{node["version"]}"'
+    return node
+
+
+@router.post(
+    "/nodes",
+    status_code=status.HTTP_201_CREATED,
+    response_model=NodeOut,
+    responses=ERRORS,
+    summary="Create a node",
+)
+def create_node(
+    world: str, body: NodeCreate, session: SessionDep, cache: CacheDep, response: Response
+) -> dict[str, Any]:
+    node = service.create_node(session, cache, world, _node(body))
+    response.headers["Location"] = f"/api/v1/worlds/{world}/nodes/{node['name']}"
+    return _etag(response, node)
+
+
+@router.post(
+    "/nodes:batch",
+    status_code=status.HTTP_201_CREATED,
+    response_model=NodeBatchOut,
+    responses=ERRORS,
+    summary="Create many nodes in one transaction (all or nothing)",
+)
+def create_nodes(world: str, body: NodeBatch, session: SessionDep, cache: CacheDep) -> dict:
+    nodes = []
+    for index, item in enumerate(body.nodes):
+        try:
+            nodes.append(_node(item))
+        except ValueError as exc:
+            exc.args = (f"node #{index} {item.name!r}: {exc}",)
+            if hasattr(exc, "message"):
+                exc.message = f"node #{index} {item.name!r}: {exc.message}"
+            raise
+    return service.create_nodes(session, cache, world, nodes)
+
+
+@router.get("/nodes", response_model=list[NodeOut], responses=ERRORS, summary="List nodes")
+def list_nodes(
+    world: str,
+    session: SessionDep,
+    cache: CacheDep,
+    kind: Annotated[KindName | None, Query(description="Only nodes of this kind")] = None,
+    parent: Annotated[str | None, Query(description="Only children of this node")] = None,
+) -> list[dict[str, Any]]:
+    return service.list_nodes(session, cache, world, kind, parent)
+
+
+@router.get("/nodes/{name}", response_model=NodeOut, responses=ERRORS, summary="Get a node")
+def get_node(
+    world: str, name: str, session: SessionDep, cache: CacheDep, response: Response
+) -> dict[str, Any]:
+    return _etag(response, service.get_node(session, cache, world, name))
+
+
+@router.patch(
+    "/nodes/{name}", response_model=NodeOut, responses=ERRORS, summary="Change properties"
+)
+def patch_node(
+    world: str,
+    name: str,
+    body: NodePatch,
+    session: SessionDep,
+    cache: CacheDep,
+    response: Response,
+    if_match: IfMatch = None,
+) -> dict[str, Any]:
+    nominal = None if body.nominal_pose is None else body.nominal_pose.to_array("nominal pose")
+    node = service.patch_node(session, cache, world, name, body.properties(), nominal, if_match)
+    return _etag(response, node)
+
+
+@router.delete(
+    "/nodes/{name}",
+    response_model=DeleteOut,
+    responses=ERRORS,
+    summary="Delete a node (409 while it has children, unless cascade=true)",
+)
+def delete_node(
+    world: str,
+    name: str,
+    session: SessionDep,
+    cache: CacheDep,
+    cascade: Annotated[bool, Query(description="Delete the whole subtree")] = False,
+    if_match: IfMatch = None,
+) -> dict[str, Any]:
+    return service.delete_node(session, cache, world, name, cascade, if_match)
+
+
+@router.put(
+    "/nodes/{name}/pose",
+    response_model=MoveOut,
+    responses=ERRORS,
+    summary="Move a node; descendants follow, a rigid assembly moves as one",
+)
+def move_node(
+    world: str,
+    name: str,
+    body: MoveRequest,
+    session: SessionDep,
+    cache: CacheDep,
+    response: Response,
+    if_match: IfMatch = None,
+) -> dict[str, Any]:
+    out = service.move_node(
+        session, cache, world, name, body.pose.to_array(), body.relative_to, if_match
+    )
+    _etag(response, out["node"])
+    return out
+
+
+@router.post(
+    "/nodes/{name}/attach", response_model=NodeOut, responses=ERRORS, summary="Re-parent a node"
+)
+def attach_node(
+    world: str,
+    name: str,
+    body: AttachRequest,
+    session: SessionDep,
+    cache: CacheDep,
+    response: Response,
+    if_match: IfMatch = None,
+) -> dict[str, Any]:
+    node = service.attach_node(
+        session, cache, world, name, body.parent, body.affixment, body.keep, if_match
+    )
+    return _etag(response, node)
+
+
+@router.post(
+    "/nodes/{name}/detach",
+    response_model=NodeOut,
+    responses=ERRORS,
+    summary="Release a node to the world, keeping its world pose",
+)
+def detach_node(
+    world: str,
+    name: str,
+    session: SessionDep,
+    cache: CacheDep,
+    response: Response,
+    if_match: IfMatch = None,
+) -> dict[str, Any]:
+    return _etag(response, service.detach_node(session, cache, world, name, if_match))
+
+
+@router.get(
+    "/poses/{name}",
+    response_model=PoseLookup,
+    responses=ERRORS,
+    summary="Pose of a node seen from another: T_relative_to_name",
+)
+def lookup_pose(
+    world: str,
+    name: str,
+    session: SessionDep,
+    cache: CacheDep,
+    relative_to: Annotated[str, Query(description="The frame to express it in")] = "world",
+) -> dict[str, Any]:
+    return service.lookup_pose(session, cache, world, name, relative_to)
+
+
+@router.get("/tree", response_model=TreeOut, responses=ERRORS, summary="The nested tree")
+def get_tree(world: str, session: SessionDep, cache: CacheDep) -> dict[str, Any]:
+    return service.tree_out(session, cache, world)

@@ -1,0 +1,48 @@
+"""Worlds: one tree each, named."""
+
+from __future__ import annotations
+
+from fastapi import APIRouter, Response, status
+
+from api.deps import CacheDep, SessionDep
+from api.schemas.common import Problem
+from api.schemas.worlds import WorldCreate, WorldList, WorldOut
+from api.services import worlds as service
+
+router = APIRouter(prefix="/worlds", tags=["worlds"])
+
+NOT_FOUND = {404: {"model": Problem, "description": "No such world"}}
+
+
+@router.post(
+    "",
+    status_code=status.HTTP_201_CREATED,
+    response_model=WorldOut,
+    responses={409: {"model": Problem, "description": "Name taken"}},
+    summary="Create a world",
+)
+def create_world(body: WorldCreate, session: SessionDep, response: Response) -> dict:
+    world = service.create_world(session, body.name)
+    response.headers["Location"] = f"/api/v1/worlds/{world['name']}"
+    return world
+
+
+@router.get("", response_model=WorldList, summary="List worlds")
+def list_worlds(session: SessionDep) -> dict:
+    return {"worlds": service.list_worlds(session)}
+
+
+@router.get("/{world}", response_model=WorldOut, responses=NOT_FOUND, summary="Get a world")
+def get_world(world: str, session: SessionDep) -> dict:
+    return service.get_world(session, world)
+
+
+@router.delete(
+    "/{world}",
+    status_code=status.HTTP_204_NO_CONTENT,
+    responses=NOT_FOUND,
+    summary="Delete a world and everything in it",
+)
+def delete_world(world: str, session: SessionDep, cache: CacheDep) -> Response:
+    service.delete_world(session, cache, world)
+    return Response(status_code=status.HTTP_204_NO_CONTENT)

@@ -1,0 +1,89 @@
+"""Shared request and response shapes: finite numbers, vectors, poses, problems."""
+
+from __future__ import annotations
+
+from typing import Annotated, Any
+
+import numpy as np
+from pydantic import BaseModel, ConfigDict, Field, model_validator
+
+from rworld.geometry import transforms as tf
+
+FiniteFloat = Annotated[float, Field(allow_inf_nan=False)]
+Vector3 = Annotated[list[FiniteFloat], Field(min_length=3, max_length=3)]
+Quaternion = Annotated[list[FiniteFloat], Field(min_length=4, max_length=4)]
+MatrixRow = Annotated[list[FiniteFloat], Field(min_length=4, max_length=4)]
+Matrix4 = Annotated[list[MatrixRow], Field(min_length=4, max_length=4)]
+
+
+class Strict(BaseModel):
+    """Request bodies refuse fields they do not know (a typo is an error, not ignored)."""
+
+    model_config = ConfigDict(extra="forbid")
+
+
+class PoseIn(Strict):
+    """A pose: ``matrix`` (row-major 4×4, last row 0 0 0 1), or ``position`` with a
+    scalar-last ``quaternion`` [x, y, z, w]. Metres."""
+
+    matrix: Matrix4 | None = None
+    position: Vector3 | None = None
+    quaternion: Quaternion | None = None
+
+    model_config = ConfigDict(
+        extra="forbid",
+        json_schema_extra={
+            "examples": [
+                {"matrix": [[1, 0, 0, 0.5], [0, 1, 0, 0], [0, 0, 1, 0.8], [0, 0, 0, 1]]},
+                {"position": [0.5, 0, 0.8], "quaternion": [0, 0, 0, 1]},
+            ]
+        },
+    )
+
+    @model_validator(mode="after")
+    def _one_form(self) -> PoseIn:
+        has_matrix = self.matrix is not None
+        has_pq = self.position is not None or self.quaternion is not None
+        if has_matrix == has_pq:
+            raise ValueError(
+                "give either 'matrix' or 'position' with 'quaternion', not both and not neither"
+            )
+        if has_pq and (self.position is None or self.quaternion is None):
+            raise ValueError("'position' and 'quaternion' go together; give both")
+        return self
+
+    def to_array(self, what: str = "pose") -> np.ndarray:
+        """The validated 4×4 array (raises InvalidGeometryError when not rigid)."""
+        if self.matrix is not None:
+            return tf.as_pose(self.matrix, what)
+        return tf.pose_from_position_quaternion(self.position, self.quaternion)  # type: ignore[arg-type]
+
+
+class PoseOut(BaseModel):
+    """A pose in all three forms: ``matrix`` (row-major 4×4), ``position`` (m) and
+    ``quaternion`` [x, y, z, w] with w >= 0."""
+
+    matrix: list[list[float]]
+    position: list[float]
+    quaternion: list[float]
+
+
+def pose_out(T: np.ndarray) -> dict[str, Any]:
+    """The response form of a pose (a plain dict: cheap to serialise)."""
+    position, quaternion = tf.position_quaternion_from_pose(T)
+    return {
+        "matrix": T.tolist(),
+        "position": position.tolist(),
+        "quaternion": quaternion.tolist(),
+    }
+
+
+class Problem(BaseModel):
+    """RFC 9457 problem details; ``code`` is a stable machine name."""
+
+    type: str = "about:blank"
+    title: str
+    status: int
+    detail: str
+    code: str
+    instance: str | None = None

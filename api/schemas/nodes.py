@@ -1,0 +1,154 @@
+"""Nodes, moves, attach and detach, lookups and the tree."""
+
+from __future__ import annotations
+
+from typing import Any, Literal
+
+from pydantic import BaseModel, ConfigDict, Field
+
+from api.schemas.common import FiniteFloat, PoseIn, PoseOut, Strict, Vector3
+
+KindName = Literal["object", "device", "sensor", "frame"]
+AffixmentName = Literal["rigid", "nonrigid"]
+
+
+class BoxIn(Strict):
+    center: Vector3 = Field(
+        default=[0.0, 0.0, 0.0], description="Box centre in the node frame (m)."
+    )
+    size: Vector3 = Field(description="Edge lengths along the node's x, y, z axes (m), all > 0.")
+
+
+class NodeProperties(Strict):
+    """Kind-specific properties. ``object``: mass (kg), center_of_mass (m),
+    inertia (3×3 kg·m² about the centre of mass), bounding_box, mesh.
+    ``sensor``: sensor_type, box (its geometry in its own frame), range (m),
+    cells ([rows, columns] of a tactile array), segments (of a proximity range).
+    ``device`` and ``frame`` have none yet. A property the kind lacks is a 422."""
+
+    mass: FiniteFloat | None = None
+    center_of_mass: Vector3 | None = None
+    inertia: list[Vector3] | None = Field(default=None, min_length=3, max_length=3)
+    bounding_box: BoxIn | None = None
+    mesh: str | None = None
+    sensor_type: Literal["touch", "tactile", "proximity", "presence"] | None = None
+    box: BoxIn | None = None
+    range: FiniteFloat | None = None
+    cells: list[int] | None = Field(default=None, min_length=2, max_length=2)
+    segments: int | None = None
+
+    def given(self) -> dict[str, Any]:
+        """The properties actually sent (fields left out are not properties)."""
+        return self.model_dump(exclude_unset=True, exclude_none=False)
+
+
+class NodeCreate(NodeProperties):
+    name: str = Field(description="Unique in the world; 'world' is the root's name.")
+    kind: KindName
+    parent: str | None = Field(
+        default=None, description="Parent node; null or 'world' = the world."
+    )
+    affixment: AffixmentName = "rigid"
+    pose: PoseIn | None = Field(default=None, description="T_parent_node; identity if left out.")
+    nominal_pose: PoseIn | None = Field(
+        default=None, description="The designed T_parent_node; defaults to pose."
+    )
+
+    model_config = ConfigDict(
+        extra="forbid",
+        json_schema_extra={
+            "examples": [
+                {
+                    "name": "table",
+                    "kind": "object",
+                    "parent": None,
+                    "affixment": "rigid",
+                    "pose": {"position": [1.0, 0.0, 0.0], "quaternion": [0, 0, 0, 1]},
+                    "mass": 40.0,
+                    "bounding_box": {"center": [0, 0, 0.4], "size": [1.2, 0.8, 0.8]},
+                }
+            ]
+        },
+    )
+
+    def properties(self) -> dict[str, Any]:
+        structural = {"name", "kind", "parent", "affixment", "pose", "nominal_pose"}
+        return {k: v for k, v in self.given().items() if k not in structural}
+
+
+class NodeBatch(Strict):
+    nodes: list[NodeCreate] = Field(description="Created in order; a parent may come earlier.")
+
+
+class NodePatch(NodeProperties):
+    """Properties to change (null removes an optional one), and/or the nominal pose."""
+
+    nominal_pose: PoseIn | None = None
+
+    def properties(self) -> dict[str, Any]:
+        return {k: v for k, v in self.given().items() if k != "nominal_pose"}
+
+
+class NodeOut(BaseModel):
+    name: str
+    kind: KindName
+    parent: str = Field(description="The parent's name; 'world' for the world frame.")
+    affixment: AffixmentName
+    pose: PoseOut = Field(description="Current T_parent_node.")
+    nominal_pose: PoseOut = Field(description="Designed T_parent_node.")
+    world_pose: PoseOut = Field(description="Current T_world_node.")
+    rigid_root: str = Field(description="The node a move of this one actually moves.")
+    children: list[str]
+    version: int = Field(description="Changes to this node; also its ETag.")
+    properties: dict[str, Any]
+
+
+class NodeBatchOut(BaseModel):
+    nodes: list[NodeOut]
+    revision: int
+
+
+class PoseLookup(BaseModel):
+    pose: PoseOut = Field(description="T_relative_to_name.")
+    name: str
+    relative_to: str
+    revision: int
+
+
+class MoveRequest(Strict):
+    pose: PoseIn = Field(description="Target pose of the node, expressed in relative_to.")
+    relative_to: str = Field(default="world", description="Frame the target pose is given in.")
+
+
+class MoveOut(BaseModel):
+    node: NodeOut
+    moved: str = Field(description="The node whose relative pose changed (the rigid root).")
+    revision: int
+
+
+class AttachRequest(Strict):
+    parent: str = Field(description="New parent; 'world' for the world frame.")
+    affixment: AffixmentName = "rigid"
+    keep: Literal["world", "relative"] = Field(
+        default="world",
+        description="'world' keeps the node where it is; 'relative' keeps T_parent_node.",
+    )
+
+
+class DeleteOut(BaseModel):
+    deleted: list[str]
+    revision: int
+
+
+class TreeNode(BaseModel):
+    name: str
+    kind: str
+    affixment: str
+    pose: PoseOut
+    children: list[TreeNode]
+
+
+class TreeOut(BaseModel):
+    world: str
+    revision: int
+    children: list[TreeNode]

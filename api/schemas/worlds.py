@@ -1,0 +1,29 @@
+"""Worlds: create, list, get."""
+
+from __future__ import annotations
+
+from datetime import datetime
+
+from pydantic import BaseModel, Field
+
+from api.schemas.common import Strict
+
+
+class WorldCreate(Strict):
+    name: str = Field(
+        pattern=r"^[A-Za-z0-9_][A-Za-z0-9_.\-]{0,127}$",
+        description="Unique name: letters, digits, '_', '.', '-'.",
+        examples=["cell-1"],
+    )
+
+
+class WorldOut(BaseModel):
+    name: str
+    revision: int = Field(description="Incremented by every change to the world.")
+    node_count: int
+    created_at: datetime
+    updated_at: datetime
+
+
+class WorldList(BaseModel):
+    worlds: list[WorldOut]

@@ -1,0 +1,215 @@
+"""Node services: create, batch, get, patch, delete, move, attach, detach, lookups, tree.
+
+Each function takes plain values (already parsed by a router), runs the core
+inside one read or write bracket of :mod:`api.services.store`, and returns
+JSON-ready dicts.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+from sqlalchemy.orm import Session
+
+from api.persistence import repository as repo
+from api.schemas.common import pose_out
+from api.services.store import TreeCache, reading, writing
+from rworld.errors import StaleVersionError
+from rworld.model.nodes import WORLD, NodeKind, merge_properties, properties_from_dict
+from rworld.model.tree import Node, WorldTree, new_node
+
+
+def node_out(tree: WorldTree, node: Node) -> dict[str, Any]:
+    return {
+        "name": node.name,
+        "kind": node.kind.value,
+        "parent": node.parent,
+        "affixment": node.affixment.value,
+        "pose": pose_out(node.pose),
+        "nominal_pose": pose_out(node.nominal_pose),
+        "world_pose": pose_out(tree.world_pose(node.name)),
+        "rigid_root": tree.rigid_root(node.name),
+        "children": tree.children(node.name),
+        "version": node.version,
+        "properties": {k: v for k, v in node.properties.to_dict().items() if v is not None},
+    }
+
+
+def check_version(node: Node, if_match: str | None) -> None:
+    """Refuse a write whose ``If-Match`` names another version of ``node`` (412)."""
+    if if_match is None or if_match.strip() == "*":
+        return
+    wanted = {tag.strip().removeprefix("W/").strip('"') for tag in if_match.split(",")}
+    if str(node.version) not in wanted:
+        raise StaleVersionError(
+            f"{node.name!r} is at version {node.version}, not {if_match}; "
+            "GET it again and retry with its current ETag",
+            precondition=True,
+            current_version=node.version,
+        )
+
+
+def build_node(
+    name: str,
+    kind: str,
+    parent: str | None,
+    affixment: str,
+    pose: np.ndarray | None,
+    nominal_pose: np.ndarray | None,
+    properties: dict[str, Any],
+) -> Node:
+    node_kind = NodeKind(kind)
+    return new_node(
+        name,
+        node_kind,
+        None if parent in (None, WORLD) else parent,
+        affixment,
+        pose,
+        properties_from_dict(node_kind, properties),
+        nominal_pose,
+    )
+
+
+def create_node(session: Session, cache: TreeCache, world: str, node: Node) -> dict[str, Any]:
+    with writing(session, cache, world) as view:
+        (added,) = view.tree.add(node)
+        repo.insert_nodes(session, view.world_id, [added])
+    return node_out(view.tree, added)
+
+
+def create_nodes(
+    session: Session, cache: TreeCache, world: str, nodes: Sequence[Node]
+) -> dict[str, Any]:
+    with writing(session, cache, world) as view:
+        added = view.tree.add_many(nodes)
+        repo.insert_nodes(session, view.world_id, added)
+        revision = view.tree.revision
+    return {"nodes": [node_out(view.tree, n) for n in added], "revision": revision + 1}
+
+
+def get_node(session: Session, cache: TreeCache, world: str, name: str) -> dict[str, Any]:
+    with reading(session, cache, world) as view:
+        return node_out(view.tree, view.tree.node(name))
+
+
+def list_nodes(
+    session: Session, cache: TreeCache, world: str, kind: str | None, parent: str | None
+) -> list[dict[str, Any]]:
+    with reading(session, cache, world) as view:
+        tree = view.tree
+        names = [n.name for n in tree] if parent is None else tree.children(parent)
+        nodes = [tree.node(n) for n in names]
+        return [node_out(tree, n) for n in nodes if kind is None or n.kind.value == kind]
+
+
+def patch_node(
+    session: Session,
+    cache: TreeCache,
+    world: str,
+    name: str,
+    properties: dict[str, Any],
+    nominal_pose: np.ndarray | None,
+    if_match: str | None,
+) -> dict[str, Any]:
+    with writing(session, cache, world) as view:
+        tree = view.tree
+        node = tree.node(name)
+        check_version(node, if_match)
+        merged = merge_properties(node.kind, node.properties, properties) if properties else None
+        (final,) = tree.edit(name, merged, nominal_pose)
+        repo.update_nodes(session, view.world_id, [final])
+    return node_out(view.tree, final)
+
+
+def delete_node(
+    session: Session, cache: TreeCache, world: str, name: str, cascade: bool, if_match: str | None
+) -> dict[str, Any]:
+    with writing(session, cache, world) as view:
+        check_version(view.tree.node(name), if_match)
+        removed = view.tree.remove(name, cascade=cascade)
+        repo.delete_node(session, view.world_id, name)
+        revision = view.world.revision if view.world else 0
+    return {"deleted": removed, "revision": revision}
+
+
+def move_node(
+    session: Session,
+    cache: TreeCache,
+    world: str,
+    name: str,
+    target: np.ndarray,
+    relative_to: str,
+    if_match: str | None,
+) -> dict[str, Any]:
+    with writing(session, cache, world) as view:
+        check_version(view.tree.node(name), if_match)
+        changed = view.tree.move(name, target, relative_to)
+        repo.update_nodes(session, view.world_id, changed)
+        revision = view.world.revision if view.world else 0
+    return {
+        "node": node_out(view.tree, view.tree.node(name)),
+        "moved": changed[0].name,
+        "revision": revision,
+    }
+
+
+def attach_node(
+    session: Session,
+    cache: TreeCache,
+    world: str,
+    name: str,
+    parent: str,
+    affixment: str,
+    keep: str,
+    if_match: str | None,
+) -> dict[str, Any]:
+    with writing(session, cache, world) as view:
+        check_version(view.tree.node(name), if_match)
+        changed = view.tree.attach(name, parent, affixment, keep)
+        repo.update_nodes(session, view.world_id, changed)
+    return node_out(view.tree, view.tree.node(name))
+
+
+def detach_node(
+    session: Session, cache: TreeCache, world: str, name: str, if_match: str | None
+) -> dict[str, Any]:
+    with writing(session, cache, world) as view:
+        check_version(view.tree.node(name), if_match)
+        changed = view.tree.detach(name)
+        repo.update_nodes(session, view.world_id, changed)
+    return node_out(view.tree, view.tree.node(name))
+
+
+def lookup_pose(
+    session: Session, cache: TreeCache, world: str, name: str, relative_to: str
+) -> dict[str, Any]:
+    with reading(session, cache, world) as view:
+        T = view.tree.relative_pose(name, relative_to)
+        revision = view.tree.revision
+    return {"pose": pose_out(T), "name": name, "relative_to": relative_to, "revision": revision}
+
+
+def tree_out(session: Session, cache: TreeCache, world: str) -> dict[str, Any]:
+    with reading(session, cache, world) as view:
+        tree = view.tree
+
+        def subtree(name: str) -> list[dict[str, Any]]:
+            out = []
+            for child in tree.children(name):
+                node = tree.node(child)
+                out.append(
+                    {
+                        "name": node.name,
+                        "kind": node.kind.value,
+                        "affixment": node.affixment.value,
+                        "pose": pose_out(node.pose),
+                        "children": subtree(child),
+                    }
+                )
+            return out
+
+        # An explicit stack would avoid recursion, but depth is bounded by the tree
+        # (50 in the largest cells measured) and far below Python's limit.
+        return {"world": world, "revision": tree.revision, "children": subtree(WORLD)}

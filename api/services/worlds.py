@@ -1,0 +1,51 @@
+"""World services: create, list, get, delete."""
+
+from __future__ import annotations
+
+from typing import Any
+
+from sqlalchemy.orm import Session
+
+from api.persistence import repository as repo
+from api.services.store import TreeCache
+
+
+def world_out(world: repo.WorldRecord, node_count: int) -> dict[str, Any]:
+    return {
+        "name": world.name,
+        "revision": world.revision,
+        "node_count": node_count,
+        "created_at": world.created_at,
+        "updated_at": world.updated_at,
+    }
+
+
+def create_world(session: Session, name: str) -> dict[str, Any]:
+    try:
+        world = repo.create_world(session, name)
+        session.commit()
+    except BaseException:
+        session.rollback()
+        raise
+    return world_out(world, 0)
+
+
+def list_worlds(session: Session) -> list[dict[str, Any]]:
+    return [world_out(w, n) for w, n in repo.list_worlds(session)]
+
+
+def get_world(session: Session, name: str) -> dict[str, Any]:
+    world = repo.find_world(session, name)
+    return world_out(world, repo.count_nodes(session, world.id))
+
+
+def delete_world(session: Session, cache: TreeCache, name: str) -> None:
+    world = repo.find_world(session, name)
+    try:
+        repo.delete_world(session, world.id)
+        session.commit()
+    except BaseException:
+        session.rollback()
+        raise
+    finally:
+        cache.evict(world.id)

@@ -1,0 +1,35 @@
+"""Settings of the service, read once by whoever builds the app (never at import time)."""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass, field
+
+DEFAULT_DATABASE_URL = "sqlite:///rworld.db"
+
+
+@dataclass(frozen=True)
+class Settings:
+    """What the service needs to start.
+
+    ``database_url`` is a SQLAlchemy URL: ``sqlite:///path.db`` (the default, a
+    file next to where the service runs) or ``postgresql+psycopg://...``.
+    ``max_body_bytes`` caps a request body (413 beyond it).
+    """
+
+    database_url: str = DEFAULT_DATABASE_URL
+    max_body_bytes: int = 32 * 1024 * 1024
+    migrate_on_start: bool = True
+    sqlite_busy_timeout_ms: int = 10_000
+    cors_origins: tuple[str, ...] = field(default_factory=tuple)
+
+    @classmethod
+    def from_env(cls, **overrides: object) -> Settings:
+        """Settings from ``RWORLD_*`` environment variables, then ``overrides`` (not None)."""
+        env: dict[str, object] = {}
+        if url := os.environ.get("RWORLD_DATABASE_URL"):
+            env["database_url"] = url
+        if limit := os.environ.get("RWORLD_MAX_BODY_BYTES"):
+            env["max_body_bytes"] = int(limit)
+        env.update({k: v for k, v in overrides.items() if v is not None})
+        return cls(**env)  # type: ignore[arg-type]

@@ -1,0 +1,5 @@
+import sys
+
+from rworld.cli import main
+
+sys.exit(main())
