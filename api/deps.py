@@ -20,7 +20,8 @@ def get_session(request: Request) -> Iterator[Session]:
 
 
 def get_cache(request: Request) -> TreeCache:
-    return request.app.state.tree_cache  # type: ignore[no-any-return]
+    cache: TreeCache = request.app.state.tree_cache
+    return cache
 
 
 SessionDep = Annotated[Session, Depends(get_session)]

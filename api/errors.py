@@ -10,6 +10,7 @@ from fastapi import FastAPI, Request
 from fastapi.encoders import jsonable_encoder
 from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse
+from sqlalchemy.exc import IntegrityError
 from starlette.exceptions import HTTPException as StarletteHTTPException
 
 from rworld.errors import (
@@ -99,6 +100,19 @@ async def on_http_error(request: Request, exc: Exception) -> JSONResponse:
     return response
 
 
+async def on_integrity_error(request: Request, exc: Exception) -> JSONResponse:
+    """The domain checks first, so this is a race the database caught: a conflict, not a 500."""
+    assert isinstance(exc, IntegrityError)
+    log.warning("database refused a write on %s: %s", request.url.path, exc.orig)
+    return problem(
+        409,
+        "Conflict",
+        f"the database refused the change ({exc.orig}); reload and retry",
+        "conflict",
+        request.url.path,
+    )
+
+
 async def on_unexpected_error(request: Request, exc: Exception) -> JSONResponse:
     request_id = uuid.uuid4().hex
     log.exception("unhandled error %s on %s %s", request_id, request.method, request.url.path)
@@ -116,4 +130,5 @@ def install(app: FastAPI) -> None:
     app.add_exception_handler(RworldError, on_rworld_error)
     app.add_exception_handler(RequestValidationError, on_validation_error)
     app.add_exception_handler(StarletteHTTPException, on_http_error)
+    app.add_exception_handler(IntegrityError, on_integrity_error)
     app.add_exception_handler(Exception, on_unexpected_error)

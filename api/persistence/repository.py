@@ -7,7 +7,6 @@ from dataclasses import dataclass
 from datetime import datetime
 
 from sqlalchemy import delete, func, insert, select, update
-from sqlalchemy.exc import IntegrityError
 from sqlalchemy.orm import Session
 
 from api.persistence.mappers import node_from_values, node_values
@@ -136,10 +135,7 @@ def insert_nodes(session: Session, world_id: int, nodes: Iterable[Node]) -> None
     now = utcnow()
     values = [{**node_values(n), "world_id": world_id, "created_at": now} for n in nodes]
     if values:
-        try:
-            session.execute(insert(NodeRow), values)
-        except IntegrityError as exc:  # a concurrent writer took a name first
-            raise DuplicateNameError(f"a node name is already taken: {exc.orig}") from exc
+        session.execute(insert(NodeRow), values)
 
 
 def update_nodes(session: Session, world_id: int, nodes: Iterable[Node]) -> None:

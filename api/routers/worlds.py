@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from typing import Any
+
 from fastapi import APIRouter, Response, status
 
 from api.deps import CacheDep, SessionDep
@@ -11,7 +13,9 @@ from api.services import worlds as service
 
 router = APIRouter(prefix="/worlds", tags=["worlds"])
 
-NOT_FOUND = {404: {"model": Problem, "description": "No such world"}}
+NOT_FOUND: dict[int | str, dict[str, Any]] = {
+    404: {"model": Problem, "description": "No such world"}
+}
 
 
 @router.post(

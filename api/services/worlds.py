@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from datetime import UTC, datetime
 from typing import Any
 
 from sqlalchemy.orm import Session
@@ -10,13 +11,18 @@ from api.persistence import repository as repo
 from api.services.store import TreeCache
 
 
+def as_utc(moment: datetime) -> datetime:
+    """Timestamps are written in UTC; SQLite hands them back without the zone."""
+    return moment if moment.tzinfo else moment.replace(tzinfo=UTC)
+
+
 def world_out(world: repo.WorldRecord, node_count: int) -> dict[str, Any]:
     return {
         "name": world.name,
         "revision": world.revision,
         "node_count": node_count,
-        "created_at": world.created_at,
-        "updated_at": world.updated_at,
+        "created_at": as_utc(world.created_at),
+        "updated_at": as_utc(world.updated_at),
     }
 
 

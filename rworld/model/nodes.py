@@ -96,7 +96,7 @@ class Box:
             )
         center = _vector(data.get("center", [0.0, 0.0, 0.0]), f"{what}.center")
         size = _positive_vector(data["size"], f"{what}.size")
-        return cls(tuple(center.tolist()), tuple(size.tolist()))  # type: ignore[arg-type]
+        return cls(tuple(center.tolist()), tuple(size.tolist()))
 
     def to_dict(self) -> dict[str, Any]:
         return {"center": list(self.center), "size": list(self.size)}
@@ -180,7 +180,7 @@ class SensorProperties:
     def from_dict(cls, data: dict[str, Any]) -> SensorProperties:
         raw_type = data.get("sensor_type")
         try:
-            sensor_type = SensorType(raw_type)
+            sensor_type = SensorType(str(raw_type))
         except ValueError:
             raise InvalidGeometryError(
                 f"sensor_type {raw_type!r} is not one of {[t.value for t in SensorType]}"
