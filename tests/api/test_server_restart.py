@@ -1,0 +1,54 @@
+"""A real ``rworld serve``: write a world, stop, start again, every pose is unchanged."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import httpx2 as httpx
+import numpy as np
+import pytest
+from scipy.spatial.transform import Rotation
+
+from tests.api.server import running_server
+
+pytestmark = pytest.mark.server
+
+
+def test_poses_survive_a_restart(tmp_path: Path):
+    db_url = f"sqlite:///{tmp_path / 'cell.db'}"
+    rng = np.random.default_rng(11)
+    nodes = []
+    for i in range(60):
+        parent = f"n{int(rng.integers(i))}" if i and rng.random() < 0.8 else None
+        nodes.append(
+            {
+                "name": f"n{i}",
+                "kind": "frame",
+                "parent": parent,
+                "affixment": "rigid" if rng.random() < 0.5 else "nonrigid",
+                "pose": {
+                    "position": rng.normal(size=3).tolist(),
+                    "quaternion": Rotation.random(random_state=rng).as_quat().tolist(),
+                },
+            }
+        )
+    with running_server(db_url) as base, httpx.Client(base_url=base) as http:
+        assert http.post("/api/v1/worlds", json={"name": "cell"}).status_code == 201
+        assert http.post("/api/v1/worlds/cell/nodes:batch", json={"nodes": nodes}).status_code == 201
+        moved = http.put(
+            "/api/v1/worlds/cell/nodes/n7/pose",
+            json={"pose": {"position": [1, 2, 3], "quaternion": [0, 0, 0, 1]}},
+        )
+        assert moved.status_code == 200
+        before = {
+            n["name"]: http.get(f"/api/v1/worlds/cell/poses/{n['name']}").json()["pose"]
+            for n in nodes
+        }
+        tree_before = http.get("/api/v1/worlds/cell/tree").json()
+    assert Path(tmp_path / "cell.db").exists()
+    with running_server(db_url) as base, httpx.Client(base_url=base) as http:
+        after = {
+            name: http.get(f"/api/v1/worlds/cell/poses/{name}").json()["pose"] for name in before
+        }
+        assert after == before  # the JSON numbers, exactly
+        assert http.get("/api/v1/worlds/cell/tree").json() == tree_before
