@@ -19,7 +19,8 @@ def get_session(request: Request) -> Iterator[Session]:
         session.close()
 
 
-def get_cache(request: Request) -> TreeCache:
+async def get_cache(request: Request) -> TreeCache:
+    # async: a plain attribute read must not cost a hop to the thread pool.
     cache: TreeCache = request.app.state.tree_cache
     return cache
 

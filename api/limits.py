@@ -1,4 +1,9 @@
-"""A cap on request body size, enforced before the body is parsed (413 beyond it)."""
+"""A cap on request body size, enforced before the body is parsed (413 beyond it).
+
+FastAPI's own ``max_body_size`` (Starlette's ``RequestBodyLimitMiddleware``) answers
+``text/plain`` and replaces the application's response whenever Content-Length is
+over the limit, so the problem-details contract could not hold with it.
+"""
 
 from __future__ import annotations
 
@@ -23,10 +28,18 @@ class BodySizeLimit:
         if scope["type"] != "http":
             await self.app(scope, receive, send)
             return
+        has_body = False
         for key, value in scope.get("headers", ()):
-            if key == b"content-length" and value.isdigit() and int(value) > self.max_bytes:
-                await self._refuse(scope, send)
-                return
+            if key == b"content-length":
+                if value.isdigit() and int(value) > self.max_bytes:
+                    await self._refuse(scope, send)
+                    return
+                has_body = value != b"0"
+            elif key == b"transfer-encoding":
+                has_body = True
+        if not has_body:  # lookups: nothing to count, no wrapper on the hot path
+            await self.app(scope, receive, send)
+            return
         received = 0
 
         async def limited_receive() -> Message:

@@ -10,10 +10,11 @@ from fastapi import FastAPI
 from fastapi.middleware.cors import CORSMiddleware
 
 from api import errors
+from api.fastpath import PoseLookupFastPath
 from api.limits import BodySizeLimit
 from api.persistence import db
 from api.routers import health, nodes, worlds
-from api.services.store import TreeCache
+from api.services.store import ChangeProbe, TreeCache
 from api.settings import Settings
 from rworld import __version__
 
@@ -35,9 +36,12 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         db.upgrade(settings.database_url)
     engine = db.make_engine(settings.database_url, settings.sqlite_busy_timeout_ms)
 
+    probe = ChangeProbe(engine)
+
     @asynccontextmanager
     async def lifespan(_app: FastAPI) -> AsyncIterator[None]:
         yield
+        probe.close()
         engine.dispose()
 
     app = FastAPI(
@@ -49,10 +53,13 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app.state.settings = settings
     app.state.engine = engine
     app.state.sessionmaker = db.make_sessionmaker(engine)
-    app.state.tree_cache = TreeCache()
+    app.state.tree_cache = TreeCache(probe)
     errors.install(app)
-    for router in (health.router, worlds.router, nodes.router):
+    for router in (health.router, worlds.router, nodes.router, nodes.lookups):
         app.include_router(router, prefix=API_PREFIX)
+    # Outermost last: CORS (and later authentication) must wrap the lookup fast path.
+    app.add_middleware(PoseLookupFastPath, prefix=f"{API_PREFIX}/worlds/")
+    app.add_middleware(BodySizeLimit, max_bytes=settings.max_body_bytes)
     if settings.cors_origins:
         app.add_middleware(
             CORSMiddleware,
@@ -61,5 +68,4 @@ def create_app(settings: Settings | None = None) -> FastAPI:
             allow_headers=["*"],
             expose_headers=["ETag", "Location"],
         )
-    app.add_middleware(BodySizeLimit, max_bytes=settings.max_body_bytes)
     return app

@@ -27,6 +27,7 @@ from api.services import nodes as service
 from rworld.model.tree import Node
 
 router = APIRouter(prefix="/worlds/{world}", tags=["nodes"])
+lookups = APIRouter(prefix="/worlds/{world}", tags=["poses"])
 
 ERRORS: dict[int | str, dict[str, Any]] = {
     404: {"model": Problem, "description": "Unknown world or node"},
@@ -197,7 +198,12 @@ def detach_node(
     return _etag(response, service.detach_node(session, cache, world, name, if_match))
 
 
-@router.get(
+@router.get("/tree", response_model=TreeOut, responses=ERRORS, summary="The nested tree")
+def get_tree(world: str, session: SessionDep, cache: CacheDep) -> dict[str, Any]:
+    return service.tree_out(session, cache, world)
+
+
+@lookups.get(
     "/poses/{name}",
     response_model=PoseLookup,
     responses=ERRORS,
@@ -208,11 +214,9 @@ def lookup_pose(
     name: str,
     session: SessionDep,
     cache: CacheDep,
-    relative_to: Annotated[str, Query(description="The frame to express it in")] = "world",
+    relative_to: Annotated[
+        str, Query(description="The frame to express it in (a in T_a_b)")
+    ] = "world",
 ) -> dict[str, Any]:
+    # Lookups the cache can answer never get here: api.fastpath serves them first.
     return service.lookup_pose(session, cache, world, name, relative_to)
-
-
-@router.get("/tree", response_model=TreeOut, responses=ERRORS, summary="The nested tree")
-def get_tree(world: str, session: SessionDep, cache: CacheDep) -> dict[str, Any]:
-    return service.tree_out(session, cache, world)

@@ -15,7 +15,7 @@ from sqlalchemy.orm import Session
 
 from api.persistence import repository as repo
 from api.schemas.common import pose_out
-from api.services.store import TreeCache, reading, writing
+from api.services.store import TreeCache, reading, reading_without_query, writing
 from rworld.errors import StaleVersionError
 from rworld.model.nodes import WORLD, NodeKind, merge_properties, properties_from_dict
 from rworld.model.tree import Node, WorldTree, new_node
@@ -182,13 +182,29 @@ def detach_node(
     return node_out(view.tree, view.tree.node(name))
 
 
+def _lookup(tree: WorldTree, name: str, relative_to: str) -> dict[str, Any]:
+    T = tree.relative_pose(name, relative_to)
+    return {
+        "pose": pose_out(T),
+        "name": name,
+        "relative_to": relative_to,
+        "revision": tree.revision,
+    }
+
+
 def lookup_pose(
     session: Session, cache: TreeCache, world: str, name: str, relative_to: str
 ) -> dict[str, Any]:
     with reading(session, cache, world) as view:
-        T = view.tree.relative_pose(name, relative_to)
-        revision = view.tree.revision
-    return {"pose": pose_out(T), "name": name, "relative_to": relative_to, "revision": revision}
+        return _lookup(view.tree, name, relative_to)
+
+
+def lookup_pose_cached(
+    cache: TreeCache, world: str, name: str, relative_to: str
+) -> dict[str, Any] | None:
+    """The lookup from the cache alone when it is provably current; None otherwise."""
+    with reading_without_query(cache, world) as tree:
+        return None if tree is None else _lookup(tree, name, relative_to)
 
 
 def tree_out(session: Session, cache: TreeCache, world: str) -> dict[str, Any]:

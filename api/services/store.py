@@ -12,11 +12,13 @@ cache entry is dropped: the next request reloads what was committed.
 
 from __future__ import annotations
 
+import sqlite3
 import threading
 from collections.abc import Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass
 
+from sqlalchemy import Engine
 from sqlalchemy.orm import Session
 
 from api.persistence import repository as repo
@@ -33,13 +35,64 @@ class WorldView:
     tree: WorldTree
 
 
-class TreeCache:
-    """World trees by world id, each with the lock that guards it in this process."""
+class ChangeProbe:
+    """Tells, without a query, whether anyone committed to the database since a token.
 
-    def __init__(self) -> None:
+    SQLite's ``PRAGMA data_version`` on a connection that never writes changes
+    whenever any other connection (of this process or another) commits: one C
+    call instead of a query. Other databases have no such probe: ``token()`` is
+    None there, and every lookup checks the world's revision.
+    """
+
+    def __init__(self, engine: Engine) -> None:
+        self._connection: sqlite3.Connection | None = None
+        self._lock = threading.Lock()
+        if engine.dialect.name == "sqlite" and engine.url.database not in (None, "", ":memory:"):
+            self._connection = sqlite3.connect(
+                str(engine.url.database), check_same_thread=False, isolation_level=None
+            )
+
+    def token(self) -> int | None:
+        if self._connection is None:
+            return None
+        with self._lock:
+            return int(self._connection.execute("PRAGMA data_version").fetchone()[0])
+
+    def close(self) -> None:
+        if self._connection is not None:
+            self._connection.close()
+            self._connection = None
+
+
+class TreeCache:
+    """World trees by world id, each with the lock that guards it in this process.
+
+    ``verified`` remembers, per world name, its id and the probe token at which its
+    revision was last read from the database: while the probe still shows that
+    token, the cached tree is known to be current without a query.
+    """
+
+    def __init__(self, probe: ChangeProbe | None = None) -> None:
         self._trees: dict[int, WorldTree] = {}
         self._locks: dict[int, threading.RLock] = {}
         self._guard = threading.Lock()
+        self._verified: dict[str, tuple[int, int]] = {}
+        self.probe = probe
+
+    def current_without_query(self, world_name: str) -> tuple[int, WorldTree] | None:
+        """(world id, tree) if the probe proves the cached tree current; else None."""
+        verified = self._verified.get(world_name)
+        if verified is None or self.probe is None:
+            return None
+        world_id, token = verified
+        tree = self._trees.get(world_id)
+        if tree is None or self.probe.token() != token:
+            return None
+        return world_id, tree
+
+    def mark_verified(self, world_name: str, world_id: int, token: int | None) -> None:
+        if token is not None:
+            self._verified[world_name] = (world_id, token)
 
     def lock(self, world_id: int) -> threading.RLock:
         with self._guard:
@@ -55,15 +108,42 @@ class TreeCache:
 
     def evict(self, world_id: int) -> None:
         self._trees.pop(world_id, None)
+        self._verified = {k: v for k, v in self._verified.items() if v[0] != world_id}
 
 
 @contextmanager
 def reading(session: Session, cache: TreeCache, world_name: str) -> Iterator[WorldView]:
     """A consistent read of one world's tree (no write, no commit)."""
+    # The token is read before the revision: a commit in between only costs a re-check.
+    token = cache.probe.token() if cache.probe else None
     world_id, revision = repo.world_revision(session, world_name)
     with cache.lock(world_id):
-        yield WorldView(None, world_id, cache.fresh(session, world_id, revision))
+        tree = cache.fresh(session, world_id, revision)
+        cache.mark_verified(world_name, world_id, token)
+        yield WorldView(None, world_id, tree)
     session.rollback()  # end the read transaction; nothing was written
+
+
+@contextmanager
+def reading_without_query(cache: TreeCache, world_name: str) -> Iterator[WorldTree | None]:
+    """The cached tree when it is provably current and not being written; else None.
+
+    Never blocks: a writer holding the world's lock sends the caller to :func:`reading`.
+    Writers of this process change the tree only under that lock, so holding it
+    means the tree is a committed state (at worst one committed a moment ago).
+    """
+    found = cache.current_without_query(world_name)
+    if found is None:
+        yield None
+        return
+    lock = cache.lock(found[0])
+    if not lock.acquire(blocking=False):
+        yield None
+        return
+    try:
+        yield found[1]
+    finally:
+        lock.release()
 
 
 @contextmanager

@@ -9,6 +9,7 @@ Conversions to and from quaternions go through ``scipy.spatial.transform.Rotatio
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 
 import numpy as np
@@ -134,8 +135,30 @@ def canonical_quaternion(q: ArrayLike) -> Array:
 
 
 def quaternion_from_rotation(R: ArrayLike) -> Array:
-    """Scalar-last unit quaternion [x, y, z, w] of a rotation matrix, with w >= 0."""
-    return canonical_quaternion(Rotation.from_matrix(np.asarray(R, dtype=float)).as_quat())
+    """Scalar-last unit quaternion [x, y, z, w] of a rotation matrix, with w >= 0.
+
+    Shepperd's method (1978): the largest of the four squared components is taken
+    from the diagonal and the rest from off-diagonal sums, so no branch divides by
+    a small number. Written out rather than through ``Rotation.from_matrix``
+    because scipy's per-call overhead (about 44 µs measured here) is ten times a
+    whole pose lookup; tests check it against scipy on random rotations.
+    """
+    (m00, m01, m02), (m10, m11, m12), (m20, m21, m22) = np.asarray(R, dtype=float).tolist()
+    trace = m00 + m11 + m22
+    if trace >= max(m00, m11, m22):
+        w = math.sqrt(max(1.0 + trace, 0.0)) / 2.0
+        x, y, z = (m21 - m12) / (4 * w), (m02 - m20) / (4 * w), (m10 - m01) / (4 * w)
+    elif m00 >= m11 and m00 >= m22:
+        x = math.sqrt(max(1.0 + m00 - m11 - m22, 0.0)) / 2.0
+        w, y, z = (m21 - m12) / (4 * x), (m01 + m10) / (4 * x), (m02 + m20) / (4 * x)
+    elif m11 >= m22:
+        y = math.sqrt(max(1.0 - m00 + m11 - m22, 0.0)) / 2.0
+        w, x, z = (m02 - m20) / (4 * y), (m01 + m10) / (4 * y), (m12 + m21) / (4 * y)
+    else:
+        z = math.sqrt(max(1.0 - m00 - m11 + m22, 0.0)) / 2.0
+        w, x, y = (m10 - m01) / (4 * z), (m02 + m20) / (4 * z), (m12 + m21) / (4 * z)
+    q = np.array([x, y, z, w])
+    return canonical_quaternion(q / np.linalg.norm(q))
 
 
 def position_quaternion_from_pose(T: ArrayLike) -> tuple[Array, Array]:

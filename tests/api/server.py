@@ -26,8 +26,18 @@ def running_server(db_url: str, port: int | None = None, timeout: float = 30.0) 
     port = port or free_port()
     env = {**os.environ, "PYTHONUNBUFFERED": "1"}
     process = subprocess.Popen(
-        [sys.executable, "-m", "rworld", "serve", "--port", str(port), "--db", db_url,
-         "--log-level", "warning"],
+        [
+            sys.executable,
+            "-m",
+            "rworld",
+            "serve",
+            "--port",
+            str(port),
+            "--db",
+            db_url,
+            "--log-level",
+            "warning",
+        ],
         env=env,
         stdout=subprocess.PIPE,
         stderr=subprocess.STDOUT,

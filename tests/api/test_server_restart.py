@@ -34,7 +34,9 @@ def test_poses_survive_a_restart(tmp_path: Path):
         )
     with running_server(db_url) as base, httpx.Client(base_url=base) as http:
         assert http.post("/api/v1/worlds", json={"name": "cell"}).status_code == 201
-        assert http.post("/api/v1/worlds/cell/nodes:batch", json={"nodes": nodes}).status_code == 201
+        assert (
+            http.post("/api/v1/worlds/cell/nodes:batch", json={"nodes": nodes}).status_code == 201
+        )
         moved = http.put(
             "/api/v1/worlds/cell/nodes/n7/pose",
             json={"pose": {"position": [1, 2, 3], "quaternion": [0, 0, 0, 1]}},

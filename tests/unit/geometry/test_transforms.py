@@ -72,3 +72,17 @@ def test_transform_points_matches_homogeneous_product():
     homogeneous = (T @ np.c_[P, np.ones(5)].T).T[:, :3]
     np.testing.assert_allclose(tf.transform_points(T, P), homogeneous, atol=1e-14)
     np.testing.assert_allclose(tf.transform_points(T, P[0]), homogeneous[0], atol=1e-14)
+
+
+def test_quaternion_from_rotation_matches_scipy_on_every_branch():
+    rng = np.random.default_rng(5)
+    rotations = list(Rotation.random(2000, random_state=rng))
+    # The branch boundaries: half-turns about each axis and the identity.
+    rotations += [Rotation.from_rotvec(np.pi * axis) for axis in np.eye(3)]
+    rotations += [Rotation.identity(), Rotation.from_rotvec([np.pi - 1e-9, 0, 0])]
+    for r in rotations:
+        ours = tf.quaternion_from_rotation(r.as_matrix())
+        reference = tf.canonical_quaternion(r.as_quat())
+        if abs(reference[3]) < 1e-12:  # w = 0: q and -q are both canonical
+            ours = ours * np.sign(ours @ reference)
+        np.testing.assert_allclose(ours, reference, atol=1e-12)

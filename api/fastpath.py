@@ -1,0 +1,63 @@
+"""The hot path of robot-programming tools, answered before FastAPI's routing.
+
+``GET /api/v1/worlds/{world}/poses/{name}[?relative_to=...]`` is by far the most
+frequent request. When the cached tree is provably current (see
+:class:`~api.services.store.ChangeProbe`) and not being written, this ASGI
+middleware answers it directly from the cache; everything else, including every
+error and every lookup that needs the database, falls through to the documented
+FastAPI route, which gives the same answer the slow way. Routing and parameter
+solving were two thirds of a lookup's time in FastAPI; here they are a split.
+"""
+
+from __future__ import annotations
+
+from urllib.parse import parse_qs
+
+import pydantic_core
+from starlette.types import ASGIApp, Receive, Scope, Send
+
+from api.services import nodes as service
+from rworld.errors import RworldError
+
+_HEADERS = [(b"content-type", b"application/json")]
+
+
+class PoseLookupFastPath:
+    def __init__(self, app: ASGIApp, prefix: str = "/api/v1/worlds/") -> None:
+        self.app = app
+        self.prefix = prefix
+
+    async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
+        if scope["type"] == "http" and scope["method"] == "GET":
+            body = self._answer(scope)
+            if body is not None:
+                await send(
+                    {
+                        "type": "http.response.start",
+                        "status": 200,
+                        "headers": [*_HEADERS, (b"content-length", str(len(body)).encode())],
+                    }
+                )
+                await send({"type": "http.response.body", "body": body})
+                return
+        await self.app(scope, receive, send)
+
+    def _answer(self, scope: Scope) -> bytes | None:
+        path: str = scope["path"]
+        if not path.startswith(self.prefix):
+            return None
+        parts = path[len(self.prefix) :].split("/")
+        if len(parts) != 3 or parts[1] != "poses" or not parts[0] or not parts[2]:
+            return None
+        query = scope.get("query_string", b"")
+        relative_to = "world"
+        if query:
+            values = parse_qs(query.decode("latin-1")).get("relative_to")
+            if values:
+                relative_to = values[-1]  # FastAPI also takes the last of repeated values
+        cache = scope["app"].state.tree_cache
+        try:
+            found = service.lookup_pose_cached(cache, parts[0], parts[2], relative_to)
+        except RworldError:
+            return None  # the route answers errors, as problem details
+        return None if found is None else pydantic_core.to_json(found)

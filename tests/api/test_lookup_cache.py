@@ -1,0 +1,68 @@
+"""Lookups served from the cache are never stale: another process's write is seen at once."""
+
+from __future__ import annotations
+
+from fastapi.testclient import TestClient
+
+from api.main import create_app
+from api.services import nodes as service
+
+MOVE = {"pose": {"position": [1.0, 2.0, 3.0], "quaternion": [0, 0, 0, 1]}}
+
+
+def seed(client: TestClient) -> None:
+    client.post("/api/v1/worlds", json={"name": "cell"}).raise_for_status()
+    for name, parent in (("a", None), ("b", "a"), ("c", "b")):
+        body = {
+            "name": name,
+            "kind": "frame",
+            "parent": parent,
+            "pose": {"position": [0.1, 0, 0], "quaternion": [0, 0, 0.1, 0.99498744]},
+        }
+        client.post("/api/v1/worlds/cell/nodes", json=body).raise_for_status()
+
+
+def test_cached_answer_equals_the_database_answer(client):
+    seed(client)
+    slow = client.get("/api/v1/worlds/cell/poses/c", params={"relative_to": "a"}).json()
+    cache = client.app.state.tree_cache
+    fast = service.lookup_pose_cached(cache, "cell", "c", "a")
+    assert fast is not None  # the first lookup verified the cache
+    assert fast == slow
+    assert client.get("/api/v1/worlds/cell/poses/c", params={"relative_to": "a"}).json() == slow
+
+
+def test_a_write_by_another_process_is_seen_by_the_next_lookup(settings):
+    with TestClient(create_app(settings)) as one, TestClient(create_app(settings)) as two:
+        seed(one)
+        before = one.get("/api/v1/worlds/cell/poses/c").json()["pose"]
+        assert service.lookup_pose_cached(one.app.state.tree_cache, "cell", "c", "world")
+        two.put("/api/v1/worlds/cell/nodes/a/pose", json=MOVE).raise_for_status()
+        # The probe sees the other connection's commit: no stale cache answer.
+        assert service.lookup_pose_cached(one.app.state.tree_cache, "cell", "c", "world") is None
+        after = one.get("/api/v1/worlds/cell/poses/c").json()["pose"]
+        assert after != before
+        assert after == two.get("/api/v1/worlds/cell/poses/c").json()["pose"]
+
+
+def test_errors_fall_through_to_problem_details(client):
+    seed(client)
+    client.get("/api/v1/worlds/cell/poses/c")  # warm: the next ones hit the cache path
+    for path, params in (
+        ("/api/v1/worlds/cell/poses/nope", {}),
+        ("/api/v1/worlds/cell/poses/c", {"relative_to": "nope"}),
+        ("/api/v1/worlds/other/poses/c", {}),
+    ):
+        response = client.get(path, params=params)
+        assert response.status_code == 404
+        assert response.headers["content-type"] == "application/problem+json"
+
+
+def test_a_refused_write_leaves_the_cache_current(client):
+    seed(client)
+    client.get("/api/v1/worlds/cell/poses/c")
+    assert (
+        client.post("/api/v1/worlds/cell/nodes/a/attach", json={"parent": "c"}).status_code == 409
+    )
+    assert client.get("/api/v1/worlds/cell/nodes/a").json()["parent"] == "world"
+    assert client.get("/api/v1/worlds/cell").json()["revision"] == 3
