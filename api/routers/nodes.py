@@ -120,7 +120,8 @@ def patch_node(
     if_match: IfMatch = None,
 ) -> dict[str, Any]:
     nominal = None if body.nominal_pose is None else body.nominal_pose.to_array("nominal pose")
-    node = service.patch_node(session, cache, world, name, body.properties(), nominal, if_match)
+    expect = service.Precondition(if_match, body.version)
+    node = service.patch_node(session, cache, world, name, body.properties(), nominal, expect)
     return _etag(response, node)
 
 
@@ -138,7 +139,7 @@ def delete_node(
     cascade: Annotated[bool, Query(description="Delete the whole subtree")] = False,
     if_match: IfMatch = None,
 ) -> dict[str, Any]:
-    return service.delete_node(session, cache, world, name, cascade, if_match)
+    return service.delete_node(session, cache, world, name, cascade, service.Precondition(if_match))
 
 
 @router.put(
@@ -157,7 +158,13 @@ def move_node(
     if_match: IfMatch = None,
 ) -> dict[str, Any]:
     out = service.move_node(
-        session, cache, world, name, body.pose.to_array(), body.relative_to, if_match
+        session,
+        cache,
+        world,
+        name,
+        body.pose.to_array(),
+        body.relative_to,
+        service.Precondition(if_match, body.version),
     )
     _etag(response, out["node"])
     return out
@@ -176,7 +183,14 @@ def attach_node(
     if_match: IfMatch = None,
 ) -> dict[str, Any]:
     node = service.attach_node(
-        session, cache, world, name, body.parent, body.affixment, body.keep, if_match
+        session,
+        cache,
+        world,
+        name,
+        body.parent,
+        body.affixment,
+        body.keep,
+        service.Precondition(if_match, body.version),
     )
     return _etag(response, node)
 
@@ -195,7 +209,8 @@ def detach_node(
     response: Response,
     if_match: IfMatch = None,
 ) -> dict[str, Any]:
-    return _etag(response, service.detach_node(session, cache, world, name, if_match))
+    node = service.detach_node(session, cache, world, name, service.Precondition(if_match))
+    return _etag(response, node)
 
 
 @router.get("/tree", response_model=TreeOut, responses=ERRORS, summary="The nested tree")

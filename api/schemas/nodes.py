@@ -84,9 +84,12 @@ class NodePatch(NodeProperties):
     """Properties to change (null removes an optional one), and/or the nominal pose."""
 
     nominal_pose: PoseIn | None = None
+    version: int | None = Field(
+        default=None, description="The node's version as last read; a stale one is a 409."
+    )
 
     def properties(self) -> dict[str, Any]:
-        return {k: v for k, v in self.given().items() if k != "nominal_pose"}
+        return {k: v for k, v in self.given().items() if k not in {"nominal_pose", "version"}}
 
 
 class NodeOut(BaseModel):
@@ -118,6 +121,9 @@ class PoseLookup(BaseModel):
 class MoveRequest(Strict):
     pose: PoseIn = Field(description="Target pose of the node, expressed in relative_to.")
     relative_to: str = Field(default="world", description="Frame the target pose is given in.")
+    version: int | None = Field(
+        default=None, description="The node's version as last read; a stale one is a 409."
+    )
 
 
 class MoveOut(BaseModel):
@@ -132,6 +138,9 @@ class AttachRequest(Strict):
     keep: Literal["world", "relative"] = Field(
         default="world",
         description="'world' keeps the node where it is; 'relative' keeps T_parent_node.",
+    )
+    version: int | None = Field(
+        default=None, description="The node's version as last read; a stale one is a 409."
     )
 
 

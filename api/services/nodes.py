@@ -8,6 +8,7 @@ JSON-ready dicts.
 from __future__ import annotations
 
 from collections.abc import Sequence
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -37,18 +38,34 @@ def node_out(tree: WorldTree, node: Node) -> dict[str, Any]:
     }
 
 
-def check_version(node: Node, if_match: str | None) -> None:
-    """Refuse a write whose ``If-Match`` names another version of ``node`` (412)."""
-    if if_match is None or if_match.strip() == "*":
-        return
-    wanted = {tag.strip().removeprefix("W/").strip('"') for tag in if_match.split(",")}
-    if str(node.version) not in wanted:
-        raise StaleVersionError(
-            f"{node.name!r} is at version {node.version}, not {if_match}; "
-            "GET it again and retry with its current ETag",
-            precondition=True,
-            current_version=node.version,
-        )
+@dataclass(frozen=True)
+class Precondition:
+    """What a write expects of the node: its ETag in ``If-Match`` (a mismatch is a
+    412) and/or its ``version`` in the body (a mismatch is a 409)."""
+
+    if_match: str | None = None
+    version: int | None = None
+
+    def check(self, node: Node) -> None:
+        if self.version is not None and self.version != node.version:
+            raise StaleVersionError(
+                f"{node.name!r} is at version {node.version}, not {self.version}; "
+                "GET it again and retry with its current version",
+                current_version=node.version,
+            )
+        if self.if_match is None or self.if_match.strip() == "*":
+            return
+        wanted = {t.strip().removeprefix("W/").strip('"') for t in self.if_match.split(",")}
+        if str(node.version) not in wanted:
+            raise StaleVersionError(
+                f"{node.name!r} is at version {node.version}, not {self.if_match}; "
+                "GET it again and retry with its current ETag",
+                precondition=True,
+                current_version=node.version,
+            )
+
+
+NO_PRECONDITION = Precondition()
 
 
 def build_node(
@@ -111,12 +128,12 @@ def patch_node(
     name: str,
     properties: dict[str, Any],
     nominal_pose: np.ndarray | None,
-    if_match: str | None,
+    expect: Precondition = NO_PRECONDITION,
 ) -> dict[str, Any]:
     with writing(session, cache, world) as view:
         tree = view.tree
         node = tree.node(name)
-        check_version(node, if_match)
+        expect.check(node)
         merged = merge_properties(node.kind, node.properties, properties) if properties else None
         (final,) = tree.edit(name, merged, nominal_pose)
         repo.update_nodes(session, view.world_id, [final])
@@ -124,10 +141,15 @@ def patch_node(
 
 
 def delete_node(
-    session: Session, cache: TreeCache, world: str, name: str, cascade: bool, if_match: str | None
+    session: Session,
+    cache: TreeCache,
+    world: str,
+    name: str,
+    cascade: bool,
+    expect: Precondition = NO_PRECONDITION,
 ) -> dict[str, Any]:
     with writing(session, cache, world) as view:
-        check_version(view.tree.node(name), if_match)
+        expect.check(view.tree.node(name))
         removed = view.tree.remove(name, cascade=cascade)
         repo.delete_node(session, view.world_id, name)
         revision = view.world.revision if view.world else 0
@@ -141,10 +163,10 @@ def move_node(
     name: str,
     target: np.ndarray,
     relative_to: str,
-    if_match: str | None,
+    expect: Precondition = NO_PRECONDITION,
 ) -> dict[str, Any]:
     with writing(session, cache, world) as view:
-        check_version(view.tree.node(name), if_match)
+        expect.check(view.tree.node(name))
         changed = view.tree.move(name, target, relative_to)
         repo.update_nodes(session, view.world_id, changed)
         revision = view.world.revision if view.world else 0
@@ -163,20 +185,24 @@ def attach_node(
     parent: str,
     affixment: str,
     keep: str,
-    if_match: str | None,
+    expect: Precondition = NO_PRECONDITION,
 ) -> dict[str, Any]:
     with writing(session, cache, world) as view:
-        check_version(view.tree.node(name), if_match)
+        expect.check(view.tree.node(name))
         changed = view.tree.attach(name, parent, affixment, keep)
         repo.update_nodes(session, view.world_id, changed)
     return node_out(view.tree, view.tree.node(name))
 
 
 def detach_node(
-    session: Session, cache: TreeCache, world: str, name: str, if_match: str | None
+    session: Session,
+    cache: TreeCache,
+    world: str,
+    name: str,
+    expect: Precondition = NO_PRECONDITION,
 ) -> dict[str, Any]:
     with writing(session, cache, world) as view:
-        check_version(view.tree.node(name), if_match)
+        expect.check(view.tree.node(name))
         changed = view.tree.detach(name)
         repo.update_nodes(session, view.world_id, changed)
     return node_out(view.tree, view.tree.node(name))

@@ -254,6 +254,18 @@ def test_stale_if_match_is_412(client, cell):
     assert snapshot(client, cell) == before
 
 
+def test_stale_version_in_the_body_is_409(client, cell):
+    version = client.get(f"{cell}/nodes/part").json()["version"]
+    moved = client.put(f"{cell}/nodes/part/pose", json={"pose": at(1, 1, 1), "version": version})
+    assert moved.status_code == 200
+    before = snapshot(client, cell)
+    r = client.put(f"{cell}/nodes/part/pose", json={"pose": at(2, 2, 2), "version": version})
+    assert assert_problem(r, 409, "stale_version")["current_version"] == version + 1
+    r = client.post(f"{cell}/nodes/part/attach", json={"parent": "table", "version": version})
+    assert_problem(r, 409, "stale_version")
+    assert snapshot(client, cell) == before
+
+
 @pytest.mark.parametrize(
     "payload",
     [
