@@ -24,6 +24,7 @@ from api.schemas.nodes import (
     TreeOut,
 )
 from api.services import nodes as service
+from rworld.errors import RworldError
 from rworld.model.tree import Node
 
 router = APIRouter(prefix="/worlds/{world}", tags=["nodes"])
@@ -43,8 +44,8 @@ def _node(body: NodeCreate) -> Node:
         body.kind,
         body.parent,
         body.affixment,
-        None if body.pose is None else body.pose.to_array(f"pose of {body.name!r}"),
-        None if body.nominal_pose is None else body.nominal_pose.to_array("nominal pose"),
+        None if body.pose is None else body.pose.to_array(),
+        None if body.nominal_pose is None else body.nominal_pose.to_array(),
         body.properties(),
     )
 
@@ -81,11 +82,10 @@ def create_nodes(world: str, body: NodeBatch, session: SessionDep, cache: CacheD
     for index, item in enumerate(body.nodes):
         try:
             nodes.append(_node(item))
-        except ValueError as exc:
-            exc.args = (f"node #{index} {item.name!r}: {exc}",)
-            if hasattr(exc, "message"):
-                exc.message = f"node #{index} {item.name!r}: {exc.message}"
-            raise
+        except RworldError as exc:  # name the refused node: the whole batch is refused
+            raise type(exc)(
+                f"node #{index} {item.name!r}: {exc}", **exc.extra, index=index
+            ) from exc
     return service.create_nodes(session, cache, world, nodes)
 
 
@@ -119,7 +119,7 @@ def patch_node(
     response: Response,
     if_match: IfMatch = None,
 ) -> dict[str, Any]:
-    nominal = None if body.nominal_pose is None else body.nominal_pose.to_array("nominal pose")
+    nominal = None if body.nominal_pose is None else body.nominal_pose.to_array()
     expect = service.Precondition(if_match, body.version)
     node = service.patch_node(session, cache, world, name, body.properties(), nominal, expect)
     return _etag(response, node)

@@ -52,10 +52,11 @@ class PoseIn(Strict):
             raise ValueError("'position' and 'quaternion' go together; give both")
         return self
 
-    def to_array(self, what: str = "pose") -> np.ndarray:
-        """The validated 4×4 array (raises InvalidGeometryError when not rigid)."""
+    def to_array(self) -> np.ndarray:
+        """The 4×4 array. A matrix is passed on as given: the domain validates every
+        pose it stores (``as_pose``), once, and refuses one that is not rigid."""
         if self.matrix is not None:
-            return tf.as_pose(self.matrix, what)
+            return np.asarray(self.matrix, dtype=float)
         return tf.pose_from_position_quaternion(self.position, self.quaternion)  # type: ignore[arg-type]
 
 
@@ -70,11 +71,11 @@ class PoseOut(BaseModel):
 
 def pose_out(T: np.ndarray) -> dict[str, Any]:
     """The response form of a pose (a plain dict: cheap to serialise)."""
-    position, quaternion = tf.position_quaternion_from_pose(T)
+    rows = T.tolist()
     return {
-        "matrix": T.tolist(),
-        "position": position.tolist(),
-        "quaternion": quaternion.tolist(),
+        "matrix": rows,
+        "position": [rows[0][3], rows[1][3], rows[2][3]],
+        "quaternion": list(tf.quaternion_tuple(rows)),
     }
 
 

@@ -11,6 +11,10 @@ from __future__ import annotations
 #: below it, R is re-orthonormalised (the contract of API.md / issue 2).
 ROTATION_ORTHONORMALITY = 1e-6
 
+#: Below this max |RᵀR − I| a rotation is orthonormal to round-off (a few ulp):
+#: snapping it would change nothing that matters, so it is kept as given.
+ROTATION_ROUNDOFF = 1e-15
+
 #: |det R − 1| allowed before re-orthonormalisation (a reflection has det −1).
 ROTATION_DETERMINANT = 1e-6
 

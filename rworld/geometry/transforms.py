@@ -81,7 +81,7 @@ def as_rotation(R: ArrayLike, what: str = "rotation") -> Array:
         raise InvalidGeometryError(
             f"{what} is a reflection (det R = −1), not a rotation; flip one axis"
         )
-    return nearest_rotation(R) if error > 0 else R
+    return nearest_rotation(R) if error > tolerance.ROTATION_ROUNDOFF else R
 
 
 def as_pose(T: ArrayLike, what: str = "pose") -> Array:
@@ -143,7 +143,23 @@ def quaternion_from_rotation(R: ArrayLike) -> Array:
     because scipy's per-call overhead (about 44 µs measured here) is ten times a
     whole pose lookup; tests check it against scipy on random rotations.
     """
-    (m00, m01, m02), (m10, m11, m12), (m20, m21, m22) = np.asarray(R, dtype=float).tolist()
+    return np.array(quaternion_tuple(np.asarray(R, dtype=float).tolist()))
+
+
+def quaternion_tuple(rows: list[list[float]]) -> tuple[float, float, float, float]:
+    """:func:`quaternion_from_rotation` on the nested rows of a 3×3 (or 4×4) matrix."""
+    r0, r1, r2 = rows[0], rows[1], rows[2]
+    m00, m01, m02, m10, m11, m12, m20, m21, m22 = (
+        r0[0],
+        r0[1],
+        r0[2],
+        r1[0],
+        r1[1],
+        r1[2],
+        r2[0],
+        r2[1],
+        r2[2],
+    )
     trace = m00 + m11 + m22
     if trace >= max(m00, m11, m22):
         w = math.sqrt(max(1.0 + trace, 0.0)) / 2.0
@@ -157,8 +173,9 @@ def quaternion_from_rotation(R: ArrayLike) -> Array:
     else:
         z = math.sqrt(max(1.0 - m00 - m11 + m22, 0.0)) / 2.0
         w, x, y = (m10 - m01) / (4 * z), (m02 + m20) / (4 * z), (m12 + m21) / (4 * z)
-    q = np.array([x, y, z, w])
-    return canonical_quaternion(q / np.linalg.norm(q))
+    norm = math.sqrt(x * x + y * y + z * z + w * w)
+    sign = -1.0 if w < 0 else 1.0  # the canonical sign: w >= 0
+    return (sign * x / norm, sign * y / norm, sign * z / norm, sign * w / norm)
 
 
 def position_quaternion_from_pose(T: ArrayLike) -> tuple[Array, Array]:
