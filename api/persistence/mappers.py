@@ -13,7 +13,7 @@ from rworld.model.tree import Node
 
 def flat_pose(T: np.ndarray) -> list[float]:
     """A 4×4 pose as 16 row-major floats."""
-    return np.asarray(T, dtype=float).ravel().tolist()  # type: ignore[no-any-return]
+    return np.asarray(T, dtype=float).ravel().tolist()
 
 
 def pose_from_flat(values: list[float]) -> np.ndarray:
