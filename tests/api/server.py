@@ -21,10 +21,15 @@ def free_port() -> int:
 
 
 @contextmanager
-def running_server(db_url: str, port: int | None = None, timeout: float = 30.0) -> Iterator[str]:
+def running_server(
+    db_url: str,
+    port: int | None = None,
+    timeout: float = 30.0,
+    env: dict[str, str] | None = None,
+) -> Iterator[str]:
     """A ``rworld serve`` subprocess on 127.0.0.1; yields its base URL, stops it after."""
     port = port or free_port()
-    env = {**os.environ, "PYTHONUNBUFFERED": "1"}
+    env = {**os.environ, "PYTHONUNBUFFERED": "1", **(env or {})}
     process = subprocess.Popen(
         [
             sys.executable,

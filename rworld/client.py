@@ -1,0 +1,341 @@
+"""A typed Python client of the rworld service, on httpx2.
+
+Poses come back as numpy 4×4 arrays (``T_a_b``, metres); errors come back as the
+same exception classes the service raises (:mod:`rworld.errors`), carrying the
+problem-details body, so ``except NotFoundError`` reads the same in process and
+over HTTP. Connection failures are retried (``retries``); nothing else is.
+
+>>> with Client("http://127.0.0.1:8000") as rw:                  # doctest: +SKIP
+...     rw.create_world("cell-1")
+...     rw.create_node("cell-1", "table", "object", pose=np.eye(4), mass=40.0)
+...     T_world_table = rw.pose("cell-1", "table")
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable, Mapping
+from dataclasses import dataclass, field
+from datetime import datetime
+from typing import Any
+from urllib.parse import quote
+
+import httpx2 as httpx
+import numpy as np
+from numpy.typing import ArrayLike
+
+from rworld import errors
+
+DEFAULT_URL = "http://127.0.0.1:8000"
+
+
+class ServiceError(errors.RworldError):
+    """A problem the service reported that has no class of its own here
+    (request validation, an oversized body, an internal error)."""
+
+    code = "service_error"
+
+
+def _error_classes() -> dict[str, type[errors.RworldError]]:
+    classes: dict[str, type[errors.RworldError]] = {}
+    stack: list[type[errors.RworldError]] = [errors.RworldError]
+    while stack:
+        cls = stack.pop()
+        classes[cls.code] = cls
+        stack.extend(cls.__subclasses__())
+    return classes
+
+
+_BY_CODE = _error_classes()
+_BY_STATUS: dict[int, type[errors.RworldError]] = {
+    404: errors.NotFoundError,
+    409: errors.ConflictError,
+    412: errors.StaleVersionError,
+    422: errors.InputError,
+}
+
+
+def error_from_response(response: httpx.Response) -> errors.RworldError:
+    """The rworld exception for an error response; its ``problem`` holds the body."""
+    try:
+        problem = response.json()
+    except ValueError:
+        problem = {"detail": response.text, "code": "service_error"}
+    if not isinstance(problem, dict):
+        problem = {"detail": str(problem), "code": "service_error"}
+    code = str(problem.get("code", ""))
+    cls = _BY_CODE.get(code) or _BY_STATUS.get(response.status_code, ServiceError)
+    if cls is errors.RworldError:
+        cls = ServiceError
+    detail = str(problem.get("detail") or problem.get("title") or response.reason_phrase)
+    error = cls(f"{response.status_code} {detail}")
+    error.extra = {k: v for k, v in problem.items() if k not in {"detail", "title", "type"}}
+    error.problem = problem  # type: ignore[attr-defined]
+    error.status = response.status_code  # type: ignore[attr-defined]
+    return error
+
+
+def pose_body(pose: ArrayLike) -> dict[str, Any]:
+    """A pose for a request: a 4×4 array-like as ``{"matrix": ...}``."""
+    T = np.asarray(pose, dtype=float)
+    if T.shape != (4, 4):
+        raise errors.InvalidGeometryError(f"a pose must be a 4×4 array, got shape {T.shape}")
+    return {"matrix": T.tolist()}
+
+
+def matrix_of(pose: Mapping[str, Any]) -> np.ndarray:
+    return np.array(pose["matrix"], dtype=float)
+
+
+@dataclass(frozen=True)
+class World:
+    name: str
+    revision: int
+    node_count: int
+    created_at: datetime
+    updated_at: datetime
+
+    @classmethod
+    def from_json(cls, data: Mapping[str, Any]) -> World:
+        return cls(
+            data["name"],
+            data["revision"],
+            data["node_count"],
+            datetime.fromisoformat(data["created_at"]),
+            datetime.fromisoformat(data["updated_at"]),
+        )
+
+
+@dataclass(frozen=True)
+class Node:
+    """A node as the service returns it; poses as 4×4 arrays."""
+
+    name: str
+    kind: str
+    parent: str
+    affixment: str
+    pose: np.ndarray
+    nominal_pose: np.ndarray
+    world_pose: np.ndarray
+    version: int
+    rigid_root: str
+    children: list[str] = field(default_factory=list)
+    properties: dict[str, Any] = field(default_factory=dict)
+
+    @classmethod
+    def from_json(cls, data: Mapping[str, Any]) -> Node:
+        return cls(
+            name=data["name"],
+            kind=data["kind"],
+            parent=data["parent"],
+            affixment=data["affixment"],
+            pose=matrix_of(data["pose"]),
+            nominal_pose=matrix_of(data["nominal_pose"]),
+            world_pose=matrix_of(data["world_pose"]),
+            version=data["version"],
+            rigid_root=data["rigid_root"],
+            children=list(data.get("children", [])),
+            properties=dict(data.get("properties", {})),
+        )
+
+
+def node_body(
+    name: str,
+    kind: str,
+    parent: str | None = None,
+    affixment: str = "rigid",
+    pose: ArrayLike | None = None,
+    nominal_pose: ArrayLike | None = None,
+    **properties: Any,
+) -> dict[str, Any]:
+    """The request body of one node (for :meth:`Client.create_nodes`)."""
+    body: dict[str, Any] = {"name": name, "kind": kind, "parent": parent, "affixment": affixment}
+    if pose is not None:
+        body["pose"] = pose_body(pose)
+    if nominal_pose is not None:
+        body["nominal_pose"] = pose_body(nominal_pose)
+    body.update(properties)
+    return body
+
+
+class Client:
+    """Synchronous client of one rworld service.
+
+    Parameters
+    ----------
+    base_url
+        The service, e.g. ``http://127.0.0.1:8000``.
+    timeout
+        Seconds per request (connect, read, write, pool).
+    retries
+        How often a failed *connection* is retried; requests that reached the
+        service are never repeated.
+    """
+
+    def __init__(
+        self,
+        base_url: str = DEFAULT_URL,
+        *,
+        timeout: float = 30.0,
+        retries: int = 3,
+        transport: httpx.BaseTransport | None = None,
+    ) -> None:
+        self._http = httpx.Client(
+            base_url=base_url.rstrip("/") + "/api/v1",
+            timeout=timeout,
+            transport=transport or httpx.HTTPTransport(retries=retries),
+        )
+
+    def close(self) -> None:
+        self._http.close()
+
+    def __enter__(self) -> Client:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    # ------------------------------------------------------------------ plumbing
+    def request(self, method: str, path: str, **kwargs: Any) -> Any:
+        """Send a request; the decoded JSON body, or raise the service's error."""
+        response = self._http.request(method, path, **kwargs)
+        if response.status_code >= 400:
+            raise error_from_response(response)
+        if response.status_code == 204 or not response.content:
+            return None
+        return response.json()
+
+    @staticmethod
+    def _headers(if_match: int | str | None) -> dict[str, str]:
+        return {} if if_match is None else {"If-Match": f'"{if_match}"'}
+
+    @staticmethod
+    def _world(world: str) -> str:
+        return f"/worlds/{quote(world, safe='')}"
+
+    # -------------------------------------------------------------------- worlds
+    def health(self) -> bool:
+        return bool(self.request("GET", "/health").get("status") == "ok")
+
+    def create_world(self, name: str) -> World:
+        return World.from_json(self.request("POST", "/worlds", json={"name": name}))
+
+    def worlds(self) -> list[World]:
+        return [World.from_json(w) for w in self.request("GET", "/worlds")["worlds"]]
+
+    def world(self, name: str) -> World:
+        return World.from_json(self.request("GET", self._world(name)))
+
+    def delete_world(self, name: str) -> None:
+        self.request("DELETE", self._world(name))
+
+    # --------------------------------------------------------------------- nodes
+    def create_node(
+        self,
+        world: str,
+        name: str,
+        kind: str,
+        parent: str | None = None,
+        affixment: str = "rigid",
+        pose: ArrayLike | None = None,
+        nominal_pose: ArrayLike | None = None,
+        **properties: Any,
+    ) -> Node:
+        body = node_body(name, kind, parent, affixment, pose, nominal_pose, **properties)
+        return Node.from_json(self.request("POST", f"{self._world(world)}/nodes", json=body))
+
+    def create_nodes(self, world: str, nodes: Iterable[Mapping[str, Any]]) -> list[Node]:
+        """Create many nodes in one transaction (all or nothing); see :func:`node_body`."""
+        out = self.request("POST", f"{self._world(world)}/nodes:batch", json={"nodes": list(nodes)})
+        return [Node.from_json(n) for n in out["nodes"]]
+
+    def node(self, world: str, name: str) -> Node:
+        return Node.from_json(self.request("GET", f"{self._world(world)}/nodes/{name}"))
+
+    def nodes(self, world: str, kind: str | None = None, parent: str | None = None) -> list[Node]:
+        params = {k: v for k, v in {"kind": kind, "parent": parent}.items() if v is not None}
+        return [
+            Node.from_json(n)
+            for n in self.request("GET", f"{self._world(world)}/nodes", params=params)
+        ]
+
+    def update_node(
+        self,
+        world: str,
+        name: str,
+        *,
+        nominal_pose: ArrayLike | None = None,
+        if_match: int | None = None,
+        **properties: Any,
+    ) -> Node:
+        """Change properties (``None`` removes one) and/or the nominal pose."""
+        body: dict[str, Any] = dict(properties)
+        if nominal_pose is not None:
+            body["nominal_pose"] = pose_body(nominal_pose)
+        out = self.request(
+            "PATCH",
+            f"{self._world(world)}/nodes/{name}",
+            json=body,
+            headers=self._headers(if_match),
+        )
+        return Node.from_json(out)
+
+    def delete_node(self, world: str, name: str, cascade: bool = False) -> list[str]:
+        out = self.request(
+            "DELETE",
+            f"{self._world(world)}/nodes/{name}",
+            params={"cascade": str(cascade).lower()},
+        )
+        return list(out["deleted"])
+
+    # --------------------------------------------------------------------- poses
+    def pose(self, world: str, name: str, relative_to: str = "world") -> np.ndarray:
+        """``T_relative_to_name`` as a 4×4 array."""
+        out = self.request(
+            "GET", f"{self._world(world)}/poses/{name}", params={"relative_to": relative_to}
+        )
+        return matrix_of(out["pose"])
+
+    def move(
+        self,
+        world: str,
+        name: str,
+        pose: ArrayLike,
+        relative_to: str = "world",
+        if_match: int | None = None,
+    ) -> Node:
+        """Put ``name`` at ``pose`` (in ``relative_to``); a rigid assembly moves as one."""
+        out = self.request(
+            "PUT",
+            f"{self._world(world)}/nodes/{name}/pose",
+            json={"pose": pose_body(pose), "relative_to": relative_to},
+            headers=self._headers(if_match),
+        )
+        return Node.from_json(out["node"])
+
+    def attach(
+        self,
+        world: str,
+        name: str,
+        parent: str,
+        affixment: str = "rigid",
+        keep: str = "world",
+        if_match: int | None = None,
+    ) -> Node:
+        out = self.request(
+            "POST",
+            f"{self._world(world)}/nodes/{name}/attach",
+            json={"parent": parent, "affixment": affixment, "keep": keep},
+            headers=self._headers(if_match),
+        )
+        return Node.from_json(out)
+
+    def detach(self, world: str, name: str, if_match: int | None = None) -> Node:
+        out = self.request(
+            "POST", f"{self._world(world)}/nodes/{name}/detach", headers=self._headers(if_match)
+        )
+        return Node.from_json(out)
+
+    def tree(self, world: str) -> dict[str, Any]:
+        """The nested tree: each node's name, kind, affixment, pose and children."""
+        out: dict[str, Any] = self.request("GET", f"{self._world(world)}/tree")
+        return out

@@ -1,0 +1,99 @@
+"""The scripting client against a real ``rworld serve`` process: every endpoint it wraps."""
+
+from __future__ import annotations
+
+import itertools
+
+import numpy as np
+import pytest
+from scipy.spatial.transform import Rotation
+
+from rworld import errors
+from rworld.client import Client, ServiceError, node_body
+from rworld.geometry.transforms import pose_from_rotation_translation
+
+pytestmark = pytest.mark.server
+_names = itertools.count()
+
+
+def fresh_world(rw: Client) -> str:
+    name = f"w{next(_names)}"
+    rw.create_world(name)
+    return name
+
+
+def T(x=0.0, y=0.0, z=0.0, rotvec=(0, 0, 0)):
+    return pose_from_rotation_translation(Rotation.from_rotvec(rotvec).as_matrix(), [x, y, z])
+
+
+def test_health_and_worlds(rw):
+    assert rw.health()
+    name = fresh_world(rw)
+    assert rw.world(name).node_count == 0
+    assert name in [w.name for w in rw.worlds()]
+    rw.delete_world(name)
+    with pytest.raises(errors.NotFoundError) as caught:
+        rw.world(name)
+    assert caught.value.status == 404 and caught.value.problem["code"] == "not_found"
+
+
+def test_nodes_poses_moves_attach_detach_tree(rw):
+    w = fresh_world(rw)
+    table = rw.create_node(w, "table", "object", pose=T(1, 0, 0.8, (0, 0, 0.3)), mass=40.0)
+    assert table.properties["mass"] == 40.0 and table.version == 1
+    rw.create_nodes(
+        w,
+        [
+            node_body("fixture", "object", "table", pose=T(0.2, 0, 0)),
+            node_body("part", "object", "fixture", "nonrigid", pose=T(0, 0, 0.02)),
+        ],
+    )
+    assert [n.name for n in rw.nodes(w, parent="table")] == ["fixture"]
+    np.testing.assert_allclose(
+        rw.pose(w, "part", relative_to="table"), T(0.2, 0, 0) @ T(0, 0, 0.02), atol=1e-12
+    )
+    moved = rw.move(w, "fixture", T(3, 0, 0))
+    assert moved.rigid_root == "table"
+    np.testing.assert_allclose(rw.pose(w, "fixture"), T(3, 0, 0), atol=1e-12)
+    node = rw.attach(w, "part", "table", keep="world")
+    assert node.parent == "table"
+    assert rw.detach(w, "part").parent == "world"
+    updated = rw.update_node(w, "table", mass=41.0, nominal_pose=T(1, 0, 0.7))
+    assert updated.properties["mass"] == 41.0
+    np.testing.assert_allclose(updated.nominal_pose, T(1, 0, 0.7))
+    tree = rw.tree(w)
+    assert tree["children"][0]["name"] == "table"
+    assert rw.delete_node(w, "table", cascade=True) == ["table", "fixture"]
+
+
+def test_errors_are_the_rworld_classes_with_the_problem(rw):
+    w = fresh_world(rw)
+    rw.create_node(w, "a", "frame")
+    rw.create_node(w, "b", "frame", "a")
+    with pytest.raises(errors.AffixmentCycleError):
+        rw.attach(w, "a", "b")
+    with pytest.raises(errors.DuplicateNameError):
+        rw.create_node(w, "a", "frame")
+    with pytest.raises(errors.HasChildrenError) as caught:
+        rw.delete_node(w, "a")
+    assert caught.value.extra["children"] == ["b"]
+    with pytest.raises(errors.StaleVersionError):
+        rw.move(w, "b", T(1, 0, 0), if_match=99)
+    with pytest.raises(errors.InvalidGeometryError):
+        rw.move(w, "b", np.diag([1.0, 1.0, -1.0, 1.0]))
+    with pytest.raises(errors.InputError) as caught:  # request validation: a 422 too
+        rw.create_node(w, "c", "frame", colour="red")
+    assert caught.value.status == 422 and caught.value.problem["code"] == "validation_error"
+    with pytest.raises(ServiceError) as caught:
+        rw.create_nodes(w, [node_body(f"n{i}", "frame") for i in range(20_000)])
+    assert caught.value.status == 413
+
+
+def test_connection_errors_are_retried_then_raised():
+    import httpx2
+
+    with (
+        Client("http://127.0.0.1:9", timeout=0.5, retries=1) as rw,
+        pytest.raises(httpx2.ConnectError),
+    ):
+        rw.health()
