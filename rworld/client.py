@@ -264,13 +264,17 @@ class Client:
         name: str,
         *,
         nominal_pose: ArrayLike | None = None,
+        pose: ArrayLike | None = None,
         if_match: int | None = None,
         **properties: Any,
     ) -> Node:
-        """Change properties (``None`` removes one) and/or the nominal pose."""
+        """Edit the model: properties (``None`` removes one), the nominal and/or current
+        pose relative to the parent (the node alone changes; descendants follow)."""
         body: dict[str, Any] = dict(properties)
         if nominal_pose is not None:
             body["nominal_pose"] = pose_body(nominal_pose)
+        if pose is not None:
+            body["pose"] = pose_body(pose)
         out = self.request(
             "PATCH",
             f"{self._world(world)}/nodes/{name}",

@@ -108,7 +108,10 @@ def get_node(
 
 
 @router.patch(
-    "/nodes/{name}", response_model=NodeOut, responses=ERRORS, summary="Change properties"
+    "/nodes/{name}",
+    response_model=NodeOut,
+    responses=ERRORS,
+    summary="Edit a node: properties, nominal and current pose relative to its parent",
 )
 def patch_node(
     world: str,
@@ -120,8 +123,9 @@ def patch_node(
     if_match: IfMatch = None,
 ) -> dict[str, Any]:
     nominal = None if body.nominal_pose is None else body.nominal_pose.to_array()
+    pose = None if body.pose is None else body.pose.to_array()
     expect = service.Precondition(if_match, body.version)
-    node = service.patch_node(session, cache, world, name, body.properties(), nominal, expect)
+    node = service.patch_node(session, cache, world, name, body.properties(), nominal, pose, expect)
     return _etag(response, node)
 
 

@@ -81,15 +81,20 @@ class NodeBatch(Strict):
 
 
 class NodePatch(NodeProperties):
-    """Properties to change (null removes an optional one), and/or the nominal pose."""
+    """An edit of the model: properties to change (null removes an optional one),
+    the nominal pose and/or the current pose, both relative to the parent. Setting
+    ``pose`` here changes this node alone, whatever its affixment (to move a rigid
+    assembly, PUT .../pose)."""
 
     nominal_pose: PoseIn | None = None
+    pose: PoseIn | None = None
     version: int | None = Field(
         default=None, description="The node's version as last read; a stale one is a 409."
     )
 
     def properties(self) -> dict[str, Any]:
-        return {k: v for k, v in self.given().items() if k not in {"nominal_pose", "version"}}
+        structural = {"nominal_pose", "pose", "version"}
+        return {k: v for k, v in self.given().items() if k not in structural}
 
 
 class NodeOut(BaseModel):

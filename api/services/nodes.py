@@ -128,6 +128,7 @@ def patch_node(
     name: str,
     properties: dict[str, Any],
     nominal_pose: np.ndarray | None,
+    pose: np.ndarray | None = None,
     expect: Precondition = NO_PRECONDITION,
 ) -> dict[str, Any]:
     with writing(session, cache, world) as view:
@@ -135,7 +136,7 @@ def patch_node(
         node = tree.node(name)
         expect.check(node)
         merged = merge_properties(node.kind, node.properties, properties) if properties else None
-        (final,) = tree.edit(name, merged, nominal_pose)
+        (final,) = tree.edit(name, merged, nominal_pose, pose)
         repo.update_nodes(session, view.world_id, [final])
     return node_out(view.tree, final)
 

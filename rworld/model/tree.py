@@ -315,15 +315,23 @@ class WorldTree:
         return self._replace(node.changed(**changes))
 
     def edit(
-        self, name: str, properties: Properties | None = None, nominal_pose: Array | None = None
+        self,
+        name: str,
+        properties: Properties | None = None,
+        nominal_pose: Array | None = None,
+        pose: Array | None = None,
     ) -> list[Node]:
-        """Replace ``name``'s properties and/or nominal ``T_parent_name`` in one change."""
+        """Edit the model of ``name`` in one change: its properties, its nominal and/or
+        its current ``T_parent_name``. Unlike :meth:`move`, setting ``pose`` changes
+        this node alone (its descendants follow), whatever its affixment."""
         node = self.node(name)
         changes: dict[str, object] = {}
         if properties is not None:
             changes["properties"] = properties
         if nominal_pose is not None:
             changes["nominal_pose"] = as_pose(nominal_pose, "nominal pose")
+        if pose is not None:
+            changes["pose"] = as_pose(pose)
         return self._replace(node.changed(**changes))
 
     def attach(

@@ -180,6 +180,14 @@ def test_patch_properties_and_nominal_pose(client, cell):
     assert body["pose"]["position"] == [1, 0, 0.8]
 
 
+def test_patch_current_pose_edits_the_node_alone(client, cell):
+    out = client.patch(f"{cell}/nodes/fixture", json={"pose": at(0.3, 0.1, 0.05)}).json()
+    assert out["pose"]["position"] == [0.3, 0.1, 0.05]
+    assert client.get(f"{cell}/nodes/table").json()["pose"]["position"] == [1, 0, 0.8]
+    mark = client.get(f"{cell}/poses/mark").json()["pose"]["position"]
+    np.testing.assert_allclose(mark, [1.31, 0.1, 0.87], atol=1e-12)
+
+
 def test_sensor_properties(client, world):
     node = make(
         client,
