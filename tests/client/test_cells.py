@@ -1,0 +1,192 @@
+"""Cell files: apply, export, re-apply (no changes), edit and re-apply (exactly the edits),
+and one clear message with the line for each kind of bad file."""
+
+from __future__ import annotations
+
+import itertools
+import textwrap
+
+import jsonschema
+import numpy as np
+import pytest
+import yaml
+
+from rworld.cells import (
+    SCHEMA,
+    CellFileError,
+    apply_plan,
+    current_nodes,
+    export_cell,
+    load_cell,
+    plan,
+)
+from rworld.client import Client
+
+pytestmark = pytest.mark.server
+_worlds = itertools.count()
+
+CELL = """\
+version: 1
+units: {length: mm, angle: deg}
+worlds:
+  {world}:
+    nodes:
+      track:
+        kind: device
+        pose: {position: [0, 0, 0], quaternion: [0, 0, 0, 1]}
+      carriage:
+        kind: frame
+        parent: track
+        affixment: nonrigid
+        pose: {position: [500, 0, 200], quaternion: [0, 0, 0, 1]}
+      robot:
+        kind: device
+        parent: carriage
+        pose: {position: [0, 0, 100], euler: {sequence: xyz, angles: [0, 0, 90]}}
+      table:
+        kind: object
+        pose: {position: [1500, 0, 0], quaternion: [0, 0, 0, 1]}
+        mass: 40
+        bounding_box: {center: [0, 0, 375], size: [1200, 800, 750]}
+      fixture:
+        kind: object
+        parent: table
+        pose:
+          matrix: [[1, 0, 0, 100], [0, 1, 0, 50], [0, 0, 1, 750], [0, 0, 0, 1]]
+      part-1:
+        kind: object
+        parent: fixture
+        affixment: nonrigid
+        pose: {position: [0, 0, 20], quaternion: [0, 0, 0, 1]}
+        mass: 0.5
+      part-2:
+        kind: object
+        parent: fixture
+        affixment: nonrigid
+        pose: {position: [100, 0, 20], quaternion: [0, 0, 0, 1]}
+      probe:
+        kind: sensor
+        parent: robot
+        sensor_type: touch
+        box: {size: [10, 10, 20]}
+"""
+
+
+def apply_text(rw: Client, text: str) -> list[str]:
+    cell = load_cell(text)
+    done = []
+    for world in cell.worlds.values():
+        actions = plan(world, current_nodes(rw, world.name))
+        apply_plan(rw, world, actions)
+        done += [a.describe for a in actions]
+    return done
+
+
+@pytest.fixture
+def world(rw) -> str:
+    return f"cellfile{next(_worlds)}"
+
+
+def test_apply_export_reapply_edit(rw, world):
+    text = CELL.replace("{world}", world)
+    first = apply_text(rw, text)
+    assert first[0] == f"create world {world}" and len(first) == 1 + 8
+    np.testing.assert_allclose(rw.pose(world, "robot")[:3, 3], [0.5, 0, 0.3], atol=1e-12)
+    np.testing.assert_allclose(
+        rw.pose(world, "robot")[:3, :2], [[0, -1], [1, 0], [0, 0]], atol=1e-12
+    )
+    assert rw.node(world, "table").properties["bounding_box"]["size"] == [1.2, 0.8, 0.75]
+    assert apply_text(rw, text) == []  # idempotent: nothing to do
+
+    exported = export_cell(rw, [world])
+    jsonschema.validate(yaml.safe_load(exported), SCHEMA)
+    assert apply_text(rw, exported) == []  # the export describes the service exactly
+    assert export_cell(rw, [world]) == exported  # and round-trips to the same text
+
+    edited = (
+        text.replace("position: [100, 0, 20]", "position: [120, 0, 20]")
+        .replace("mass: 40", "mass: 42")
+        .replace(
+            "      part-2:\n        kind: object\n        parent: fixture\n",
+            "      part-2:\n        kind: object\n        parent: table\n",
+        )
+    )
+    edited = edited.replace(
+        textwrap.dedent("""\
+      probe:
+        kind: sensor
+        parent: robot
+        sensor_type: touch
+        box: {size: [10, 10, 20]}
+    """)
+        .replace("\n", "\n      ")
+        .rstrip(" "),
+        "",
+    )
+    changes = apply_text(rw, edited)
+    assert changes == [
+        "update table: mass",
+        "re-attach part-2: fixture (nonrigid) -> table (nonrigid)",
+        "update part-2: pose",
+        "delete sensor probe",
+    ]
+    np.testing.assert_allclose(
+        rw.pose(world, "part-2", "table")[:3, 3], [0.12, 0, 0.02], atol=1e-12
+    )
+    assert apply_text(rw, edited) == []
+
+
+def test_the_shipped_schema_accepts_the_example_and_is_valid():
+    jsonschema.Draft202012Validator.check_schema(SCHEMA)
+    jsonschema.validate(yaml.safe_load(CELL.replace("{world}", "w")), SCHEMA)
+
+
+# (text to replace, replacement, the line the message must name: the marked one, words)
+BAD = {
+    "missing parent": (
+        "        parent: track\n",
+        "        parent: trak  # <\n",
+        "parent 'trak' of 'carriage' is not a node",
+    ),
+    "cycle": (
+        "      track:\n        kind: device\n",
+        "      track:\n        kind: device\n        parent: robot  # <\n",
+        "cycle",
+    ),
+    "unknown unit": ("units: {length: mm,", "units: {length: inch,  # <\n ", "unknown length unit"),
+    "mistyped key": (
+        "        affixment: nonrigid\n        pose: {position: [500",
+        "        afixment: nonrigid  # <\n        pose: {position: [500",
+        "did you mean 'affixment'",
+    ),
+    "bad yaml": ("      table:\n", "      table:\n     - oops  # <\n", "not valid YAML"),
+    "bad pose": (
+        "        pose: {position: [0, 0, 0], quaternion: [0, 0, 0, 1]}\n      carriage",
+        "        pose: {position: [0, 0, 0], quaternion: [0, 0, 0]}  # <\n      carriage",
+        "quaternion",
+    ),
+    "property of another kind": (
+        "        sensor_type: touch\n",
+        "        sensor_type: touch\n        mass: 1  # <\n",
+        "unknown key 'mass'",
+    ),
+    "negative size": (
+        "box: {size: [10, 10, 20]}",
+        "box: {size: [10, -10, 20]}  # <",
+        "positive sizes",
+    ),
+}
+
+
+@pytest.mark.parametrize("case", sorted(BAD))
+def test_bad_files_name_the_line(case):
+    old, new, words = BAD[case]
+    text = CELL.replace("{world}", "w")
+    assert old in text
+    bad = text.replace(old, new, 1)
+    line = next(i for i, row in enumerate(bad.splitlines(), 1) if row.endswith("# <"))
+    with pytest.raises(CellFileError) as caught:
+        load_cell(bad, source="cell.yaml")
+    message = str(caught.value)
+    assert message.startswith(f"cell.yaml:{line}:"), message
+    assert words in message, message
