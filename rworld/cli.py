@@ -1,19 +1,33 @@
-"""The ``rworld`` command: ``serve`` and ``db`` (upgrade, downgrade, check, current).
+"""The ``rworld`` command.
 
-The service and database parts are imported inside the commands, so ``rworld
---help`` is instant and the core never depends on the web stack.
+``serve`` and ``db`` run the service and its database here; ``apply``,
+``export``, ``worlds``, ``tree`` and ``pose`` talk to a running service over HTTP
+(``--url``, default ``$RWORLD_URL`` or http://127.0.0.1:8000). Every command
+takes ``--json`` for scripts.
+
+Exit codes: 0 done; 1 the service refused the request (its problem is printed);
+2 bad usage or a bad input file; 3 the service could not be reached.
+
+The service, database and client parts are imported inside the commands, so
+``rworld --help`` is instant.
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import os
 import sys
 from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
 
 from rworld import __version__
 
 DEFAULT_DB = "sqlite:///rworld.db"
+DEFAULT_URL = "http://127.0.0.1:8000"
+
+EXIT_OK, EXIT_REFUSED, EXIT_USAGE, EXIT_UNREACHABLE = 0, 1, 2, 3
 
 
 def _database_url(given: str | None) -> str:
@@ -63,6 +77,180 @@ def cmd_db(args: argparse.Namespace) -> int:
     return 0
 
 
+def _client(args: argparse.Namespace) -> Any:
+    from rworld.client import Client
+
+    return Client(args.url or os.environ.get("RWORLD_URL") or DEFAULT_URL, timeout=args.timeout)
+
+
+def _print_json(data: Any) -> None:
+    print(json.dumps(data, indent=2, default=str))
+
+
+def _choose_world(client: Any, given: str | None) -> str:
+    """The world named, else $RWORLD_WORLD, else the service's only world."""
+    from rworld.errors import InputError
+
+    name = given or os.environ.get("RWORLD_WORLD")
+    if name:
+        return name
+    worlds = [w.name for w in client.worlds()]
+    if len(worlds) == 1:
+        return worlds[0]
+    raise InputError(
+        f"say which world (--world NAME or RWORLD_WORLD); the service has {len(worlds)}: "
+        f"{', '.join(worlds) or 'none'}"
+    )
+
+
+def cmd_apply(args: argparse.Namespace) -> int:
+    from rich.console import Console
+    from rich.progress import Progress
+
+    from rworld.cells import apply_plan, current_nodes, load_cell, plan
+
+    path = Path(args.file)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except OSError as exc:
+        print(f"rworld apply: cannot read {path}: {exc.strerror}", file=sys.stderr)
+        return EXIT_USAGE
+    cell = load_cell(text, source=str(path))
+    console = Console(stderr=args.json)
+    report: dict[str, list[str]] = {}
+    with _client(args) as client:
+        plans = {
+            name: plan(world, current_nodes(client, name)) for name, world in cell.worlds.items()
+        }
+        for name, actions in plans.items():
+            report[name] = [a.describe for a in actions]
+            if args.dry_run or not actions:
+                continue
+            with Progress(console=console, transient=True, disable=len(actions) < 20) as bar:
+                task = bar.add_task(f"applying {name}", total=len(actions))
+
+                def advance(_action: Any, bar: Any = bar, task: Any = task) -> None:
+                    bar.advance(task)
+
+                apply_plan(client, cell.worlds[name], actions, advance)
+    if args.json:
+        _print_json({"dry_run": args.dry_run, "changes": report})
+        return EXIT_OK
+    for name, changes in report.items():
+        verb = "would change" if args.dry_run else "changed"
+        if not changes:
+            console.print(f"[green]{name}[/]: up to date")
+            continue
+        console.print(f"[bold]{name}[/]: {verb} {len(changes)}")
+        for change in changes:
+            console.print(f"  {change}")
+    return EXIT_OK
+
+
+def cmd_export(args: argparse.Namespace) -> int:
+    from rworld.cells import export_cell
+
+    with _client(args) as client:
+        worlds = args.worlds or [w.name for w in client.worlds()]
+        text = export_cell(client, worlds)
+    if args.output:
+        Path(args.output).write_text(text, encoding="utf-8")
+    else:
+        sys.stdout.write(text)
+    return EXIT_OK
+
+
+def cmd_worlds(args: argparse.Namespace) -> int:
+    from rich.console import Console
+    from rich.table import Table
+
+    with _client(args) as client:
+        worlds = client.worlds()
+    if args.json:
+        _print_json([w.__dict__ for w in worlds])
+        return EXIT_OK
+    table = Table("world", "nodes", "revision", "updated")
+    for w in worlds:
+        table.add_row(w.name, str(w.node_count), str(w.revision), f"{w.updated_at:%Y-%m-%d %H:%M}")
+    Console().print(table)
+    return EXIT_OK
+
+
+def cmd_tree(args: argparse.Namespace) -> int:
+    from rich.console import Console
+    from rich.tree import Tree
+
+    with _client(args) as client:
+        world = _choose_world(client, args.world)
+        tree = client.tree(world)
+    if args.json:
+        _print_json(tree)
+        return EXIT_OK
+    root = Tree(f"[bold]{world}[/] (revision {tree['revision']})")
+
+    def grow(branch: Any, children: list[dict[str, Any]]) -> None:
+        for child in children:
+            x, y, z = child["pose"]["position"]
+            joint = "═" if child["affixment"] == "rigid" else "┄"
+            where = f"({x:.4g}, {y:.4g}, {z:.4g})"
+            label = f"{joint} [bold]{child['name']}[/] [dim]{child['kind']}[/] {where}"
+            grow(branch.add(label), child["children"])
+
+    grow(root, tree["children"])
+    Console().print(root)
+    Console().print("[dim]═ rigid  ┄ nonrigid; positions relative to the parent, metres[/]")
+    return EXIT_OK
+
+
+def cmd_pose(args: argparse.Namespace) -> int:
+    from scipy.spatial.transform import Rotation
+
+    from rworld.errors import InputError
+    from rworld.geometry.transforms import position_quaternion_from_pose
+
+    lengths = {"m": 1.0, "mm": 1000.0}
+    angles = {"rad": 1.0, "deg": 180.0 / 3.141592653589793}
+    try:
+        length_unit, angle_unit = (u.strip() for u in args.units.split(","))
+        length, angle = lengths[length_unit], angles[angle_unit]
+    except (ValueError, KeyError):
+        raise InputError(
+            f"--units {args.units!r}: give LENGTH,ANGLE with m|mm and rad|deg"
+        ) from None
+    with _client(args) as client:
+        world = _choose_world(client, args.world)
+        T = client.pose(world, args.node, relative_to=args.relative_to)
+    position, quaternion = position_quaternion_from_pose(T)
+    euler = Rotation.from_matrix(T[:3, :3]).as_euler("xyz") * angle
+    out = {
+        "world": world,
+        "node": args.node,
+        "relative_to": args.relative_to,
+        "position": (position * length).tolist(),
+        "quaternion": quaternion.tolist(),
+        "euler_xyz": euler.tolist(),
+        "units": {"length": length_unit, "angle": angle_unit},
+        "matrix": T.tolist(),
+    }
+    if args.json:
+        _print_json(out)
+        return EXIT_OK
+    print(f"T_{args.relative_to}_{args.node} in {world}:")
+    print("  position   [" + ", ".join(f"{v:.6f}" for v in out["position"]) + f"] {length_unit}")
+    print("  quaternion [" + ", ".join(f"{v:.9f}" for v in quaternion) + "] (x, y, z, w)")
+    print("  euler xyz  [" + ", ".join(f"{v:.6f}" for v in euler) + f"] {angle_unit} (extrinsic)")
+    for row in T:
+        print("  " + "  ".join(f"{v:12.9f}" for v in row))
+    return EXIT_OK
+
+
+def cmd_schema(args: argparse.Namespace) -> int:
+    from rworld.cells import SCHEMA
+
+    _print_json(SCHEMA)
+    return EXIT_OK
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="rworld",
@@ -90,6 +278,46 @@ def build_parser() -> argparse.ArgumentParser:
     database.add_argument("revision", nargs="?", help="target revision (head / base by default)")
     database.add_argument("--db", help=db_help)
     database.set_defaults(handler=cmd_db)
+
+    remote = argparse.ArgumentParser(add_help=False)
+    remote.add_argument("--url", help=f"the service (default: $RWORLD_URL or {DEFAULT_URL})")
+    remote.add_argument("--timeout", type=float, default=30.0, help="seconds per request")
+    remote.add_argument("--json", action="store_true", help="machine-readable output")
+    world_opt = argparse.ArgumentParser(add_help=False)
+    world_opt.add_argument(
+        "-w", "--world", help="the world (default: $RWORLD_WORLD, or the only one)"
+    )
+
+    apply = commands.add_parser(
+        "apply", parents=[remote], help="make the service match a cell file (idempotent)"
+    )
+    apply.add_argument("file", help="the cell file (YAML)")
+    apply.add_argument(
+        "--dry-run", action="store_true", help="say what would change; change nothing"
+    )
+    apply.set_defaults(handler=cmd_apply)
+
+    export = commands.add_parser("export", parents=[remote], help="write worlds as a cell file")
+    export.add_argument("worlds", nargs="*", help="worlds to export (default: all)")
+    export.add_argument("-o", "--output", help="write to this file instead of standard output")
+    export.set_defaults(handler=cmd_export)
+
+    worlds = commands.add_parser("worlds", parents=[remote], help="list the worlds")
+    worlds.set_defaults(handler=cmd_worlds)
+
+    tree = commands.add_parser("tree", parents=[remote, world_opt], help="draw a world's tree")
+    tree.set_defaults(handler=cmd_tree)
+
+    pose = commands.add_parser(
+        "pose", parents=[remote, world_opt], help="where a node is (T_relative_to_node)"
+    )
+    pose.add_argument("node")
+    pose.add_argument("--relative-to", default="world", help="the frame to express it in")
+    pose.add_argument("--units", default="m,rad", help="LENGTH,ANGLE: m|mm and rad|deg")
+    pose.set_defaults(handler=cmd_pose)
+
+    schema = commands.add_parser("schema", help="print the cell file's JSON Schema")
+    schema.set_defaults(handler=cmd_schema)
     return parser
 
 
@@ -98,8 +326,33 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = parser.parse_args(argv)
     if getattr(args, "handler", None) is None:
         parser.print_help()
-        return 0
-    return int(args.handler(args))
+        return EXIT_OK
+    from httpx2 import TransportError
+
+    from rworld.cells import CellFileError
+    from rworld.errors import RworldError
+
+    try:
+        return int(args.handler(args))
+    except CellFileError as exc:
+        return _fail(args, exc, EXIT_USAGE)
+    except RworldError as exc:
+        status = getattr(exc, "status", None)
+        return _fail(args, exc, EXIT_REFUSED if status else EXIT_USAGE)
+    except TransportError as exc:
+        url = getattr(args, "url", None) or os.environ.get("RWORLD_URL") or DEFAULT_URL
+        message = f"cannot reach the service at {url} ({exc}); start it with `rworld serve`"
+        return _fail(args, RworldError(message), EXIT_UNREACHABLE)
+
+
+def _fail(args: argparse.Namespace, error: Exception, code: int) -> int:
+    problem = getattr(error, "problem", None)
+    if getattr(args, "json", False):
+        body = problem or {"detail": str(error), "code": getattr(error, "code", "error")}
+        print(json.dumps({"error": body}), file=sys.stderr)
+    else:
+        print(f"rworld {args.command}: {error}", file=sys.stderr)
+    return code
 
 
 if __name__ == "__main__":

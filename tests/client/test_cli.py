@@ -1,0 +1,76 @@
+"""The ``rworld`` command through a real subprocess against a real service."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from tests.client.test_cells import CELL
+
+pytestmark = pytest.mark.server
+
+
+def rworld(*args: str, url: str | None = None) -> subprocess.CompletedProcess[str]:
+    env = {**os.environ, "NO_COLOR": "1", "COLUMNS": "120"}
+    if url:
+        env["RWORLD_URL"] = url
+    return subprocess.run(
+        [sys.executable, "-m", "rworld", *args], capture_output=True, text=True, env=env,
+        timeout=60,
+    )
+
+
+def test_help_lists_the_commands():
+    out = rworld().stdout
+    for command in ("serve", "db", "apply", "export", "tree", "pose"):
+        assert command in out
+
+
+def test_apply_tree_pose_export_with_json(server, tmp_path: Path):
+    cell = tmp_path / "cell.yaml"
+    cell.write_text(CELL.replace("{world}", "cli"))
+    dry = rworld("apply", str(cell), "--dry-run", "--json", url=server)
+    assert dry.returncode == 0, dry.stderr
+    planned = json.loads(dry.stdout)
+    assert planned["dry_run"] and planned["changes"]["cli"][0] == "create world cli"
+    done = rworld("apply", str(cell), "--json", url=server)
+    assert json.loads(done.stdout)["changes"]["cli"] == planned["changes"]["cli"]
+    again = rworld("apply", str(cell), url=server)
+    assert again.returncode == 0 and "cli: up to date" in again.stdout
+
+    tree = rworld("tree", "--world", "cli", "--json", url=server)
+    assert [c["name"] for c in json.loads(tree.stdout)["children"]] == ["track", "table"]
+    drawn = rworld("tree", "-w", "cli", url=server).stdout
+    assert "carriage" in drawn and "probe" in drawn
+
+    pose = json.loads(rworld("pose", "robot", "-w", "cli", "--units", "mm,deg", "--json",
+                             url=server).stdout)
+    assert pose["position"] == pytest.approx([500, 0, 300], abs=1e-9)
+    assert pose["euler_xyz"] == pytest.approx([0, 0, 90], abs=1e-9)
+    relative = json.loads(rworld("pose", "part-1", "-w", "cli", "--relative-to", "table",
+                                 "--json", url=server).stdout)
+    assert relative["position"] == pytest.approx([0.1, 0.05, 0.77], abs=1e-12)
+
+    exported = rworld("export", "cli", url=server)
+    assert exported.returncode == 0 and exported.stdout.startswith("# rworld cell file")
+    (tmp_path / "export.yaml").write_text(exported.stdout)
+    assert "cli: up to date" in rworld("apply", str(tmp_path / "export.yaml"), url=server).stdout
+
+
+def test_exit_codes_mean_something(server, tmp_path: Path):
+    missing = rworld("pose", "nowhere", "-w", "cli-none", "--json", url=server)
+    assert missing.returncode == 1
+    assert json.loads(missing.stderr)["error"]["code"] == "not_found"
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("version: 1\nworlds:\n  w:\n    nodez: {}\n")
+    refused = rworld("apply", str(bad), url=server)
+    assert refused.returncode == 2 and "bad.yaml:4:5: unknown key 'nodez'" in refused.stderr
+    unreachable = rworld("worlds", url="http://127.0.0.1:9")
+    assert unreachable.returncode == 3 and "cannot reach the service" in unreachable.stderr
+    usage = rworld("pose")
+    assert usage.returncode == 2
