@@ -14,6 +14,7 @@ from api.fastpath import PoseLookupFastPath
 from api.limits import BodySizeLimit
 from api.persistence import db
 from api.routers import health, nodes, worlds
+from api.services import demo
 from api.services.store import ChangeProbe, TreeCache
 from api.settings import Settings
 from rworld import __version__
@@ -54,6 +55,9 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app.state.engine = engine
     app.state.sessionmaker = db.make_sessionmaker(engine)
     app.state.tree_cache = TreeCache(probe)
+    if settings.seed_demo:
+        with app.state.sessionmaker() as session:
+            demo.seed_if_empty(session, app.state.tree_cache)
     errors.install(app)
     for router in (health.router, worlds.router, nodes.router, nodes.lookups):
         app.include_router(router, prefix=API_PREFIX)

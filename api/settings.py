@@ -20,6 +20,8 @@ class Settings:
     database_url: str = DEFAULT_DATABASE_URL
     max_body_bytes: int = 32 * 1024 * 1024
     migrate_on_start: bool = True
+    #: On a database without worlds, create the demo cell shipped with the package.
+    seed_demo: bool = False
     sqlite_busy_timeout_ms: int = 10_000
     cors_origins: tuple[str, ...] = field(default_factory=tuple)
 

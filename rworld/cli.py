@@ -40,12 +40,13 @@ def cmd_serve(args: argparse.Namespace) -> int:
     from api.main import create_app
     from api.settings import Settings
 
-    settings = Settings.from_env(database_url=_database_url(args.db))
+    settings = Settings.from_env(database_url=_database_url(args.db), seed_demo=not args.empty)
     app = create_app(settings)
     base = f"http://{args.host}:{args.port}"
     print(
         f"rworld {__version__} serving {settings.database_url}\n"
-        f"  API     {base}/api/v1\n  docs    {base}/docs\n  OpenAPI {base}/openapi.json",
+        f"  API     {base}/api/v1\n  docs    {base}/docs\n  OpenAPI {base}/openapi.json"
+        + ("" if args.empty else f"\n  demo    {base}/api/v1/worlds/demo/tree (on a new database)"),
         flush=True,
     )
     uvicorn.run(app, host=args.host, port=args.port, log_level=args.log_level)
@@ -264,6 +265,9 @@ def build_parser() -> argparse.ArgumentParser:
     serve.add_argument("--host", default="127.0.0.1", help="address to bind (default 127.0.0.1)")
     serve.add_argument("--port", type=int, default=8000, help="port (default 8000)")
     serve.add_argument("--db", help=db_help)
+    serve.add_argument(
+        "--empty", action="store_true", help="on a new database, do not create the demo cell"
+    )
     serve.add_argument(
         "--log-level", default="info", choices=["critical", "error", "warning", "info", "debug"]
     )

@@ -26,8 +26,12 @@ def running_server(
     port: int | None = None,
     timeout: float = 30.0,
     env: dict[str, str] | None = None,
+    demo: bool = False,
 ) -> Iterator[str]:
-    """A ``rworld serve`` subprocess on 127.0.0.1; yields its base URL, stops it after."""
+    """A ``rworld serve`` subprocess on 127.0.0.1; yields its base URL, stops it after.
+
+    The demo cell is left out unless ``demo``: tests start from an empty database.
+    """
     port = port or free_port()
     env = {**os.environ, "PYTHONUNBUFFERED": "1", **(env or {})}
     process = subprocess.Popen(
@@ -42,6 +46,7 @@ def running_server(
             db_url,
             "--log-level",
             "warning",
+            *([] if demo else ["--empty"]),
         ],
         env=env,
         stdout=subprocess.PIPE,

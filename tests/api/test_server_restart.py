@@ -54,3 +54,16 @@ def test_poses_survive_a_restart(tmp_path: Path):
         }
         assert after == before  # the JSON numbers, exactly
         assert http.get("/api/v1/worlds/cell/tree").json() == tree_before
+
+
+def test_a_first_run_serves_the_demo_cell_once(tmp_path: Path):
+    db_url = f"sqlite:///{tmp_path / 'demo.db'}"
+    with running_server(db_url, demo=True) as base, httpx.Client(base_url=base) as http:
+        worlds = http.get("/api/v1/worlds").json()["worlds"]
+        assert [w["name"] for w in worlds] == ["demo"] and worlds[0]["node_count"] == 8
+        grasp = http.get("/api/v1/worlds/demo/poses/grasp").json()["pose"]
+        assert grasp["position"][2] == pytest.approx(0.75 + 0.04 + 0.03, abs=1e-12)
+        http.delete("/api/v1/worlds/demo/nodes/grasp").raise_for_status()
+    with running_server(db_url, demo=True) as base, httpx.Client(base_url=base) as http:
+        # Not an empty database any more: nothing is re-created.
+        assert http.get("/api/v1/worlds/demo").json()["node_count"] == 7

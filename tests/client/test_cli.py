@@ -20,7 +20,10 @@ def rworld(*args: str, url: str | None = None) -> subprocess.CompletedProcess[st
     if url:
         env["RWORLD_URL"] = url
     return subprocess.run(
-        [sys.executable, "-m", "rworld", *args], capture_output=True, text=True, env=env,
+        [sys.executable, "-m", "rworld", *args],
+        capture_output=True,
+        text=True,
+        env=env,
         timeout=60,
     )
 
@@ -48,12 +51,14 @@ def test_apply_tree_pose_export_with_json(server, tmp_path: Path):
     drawn = rworld("tree", "-w", "cli", url=server).stdout
     assert "carriage" in drawn and "probe" in drawn
 
-    pose = json.loads(rworld("pose", "robot", "-w", "cli", "--units", "mm,deg", "--json",
-                             url=server).stdout)
+    pose = json.loads(
+        rworld("pose", "robot", "-w", "cli", "--units", "mm,deg", "--json", url=server).stdout
+    )
     assert pose["position"] == pytest.approx([500, 0, 300], abs=1e-9)
     assert pose["euler_xyz"] == pytest.approx([0, 0, 90], abs=1e-9)
-    relative = json.loads(rworld("pose", "part-1", "-w", "cli", "--relative-to", "table",
-                                 "--json", url=server).stdout)
+    relative = json.loads(
+        rworld("pose", "part-1", "-w", "cli", "--relative-to", "table", "--json", url=server).stdout
+    )
     assert relative["position"] == pytest.approx([0.1, 0.05, 0.77], abs=1e-12)
 
     exported = rworld("export", "cli", url=server)
