@@ -8,7 +8,7 @@ HOST   ?= 127.0.0.1
 PORT   ?= 8000
 DB     ?= sqlite:///rworld.db
 
-.PHONY: run test bench lint format clean install
+.PHONY: run test bench lint format clean install browser
 
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
@@ -24,7 +24,14 @@ run: $(VENV)/.installed-dev
 	@echo "rworld: starting on http://$(HOST):$(PORT) — API docs at http://$(HOST):$(PORT)/docs"
 	$(BIN)/rworld serve --host $(HOST) --port $(PORT) --db $(DB)
 
-test: $(VENV)/.installed-dev
+# The viewer test drives Debian's chromium (Playwright downloads no browser here).
+browser:
+	@command -v chromium >/dev/null 2>&1 || { \
+	  echo "installing Debian's chromium for the viewer test"; \
+	  (apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq chromium) \
+	  || echo "could not install chromium: set RWORLD_SKIP_BROWSER=1 to skip the viewer test"; }
+
+test: $(VENV)/.installed-dev browser
 	$(BIN)/python -m pytest $(PYTEST_ARGS)
 
 bench: $(VENV)/.installed-dev $(VENV)/.installed-bench

@@ -5,9 +5,11 @@ from __future__ import annotations
 
 from collections.abc import AsyncIterator
 from contextlib import asynccontextmanager
+from pathlib import Path
 
 from fastapi import FastAPI
 from fastapi.middleware.cors import CORSMiddleware
+from fastapi.staticfiles import StaticFiles
 
 from api import errors
 from api.fastpath import PoseLookupFastPath
@@ -20,6 +22,7 @@ from api.settings import Settings
 from rworld import __version__
 
 API_PREFIX = "/api/v1"
+VIEWER = Path(__file__).parent / "static" / "viewer"
 
 DESCRIPTION = """
 The world model of a robot workcell: devices, objects, sensors and frames in a
@@ -61,6 +64,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     errors.install(app)
     for router in (health.router, worlds.router, nodes.router, nodes.lookups):
         app.include_router(router, prefix=API_PREFIX)
+    app.mount("/viewer", StaticFiles(directory=VIEWER, html=True), name="viewer")
     # Outermost last: CORS (and later authentication) must wrap the lookup fast path.
     app.add_middleware(PoseLookupFastPath, prefix=f"{API_PREFIX}/worlds/")
     app.add_middleware(BodySizeLimit, max_bytes=settings.max_body_bytes)

@@ -1,0 +1,77 @@
+"""The 3D viewer in a real headless Chromium (Debian's package), driven by Playwright."""
+
+from __future__ import annotations
+
+import os
+import shutil
+from collections.abc import Iterator
+from pathlib import Path
+
+import httpx2 as httpx
+import pytest
+
+from tests.api.server import running_server
+
+pytestmark = pytest.mark.server
+
+CHROMIUM = os.environ.get("RWORLD_CHROMIUM", "/usr/bin/chromium")
+ARTIFACTS = Path(os.environ.get("RWORLD_TEST_ARTIFACTS", "test-artifacts"))
+# Flags for a closed network and no GPU: WebGL through SwiftShader.
+FLAGS = [
+    "--no-sandbox",
+    "--no-first-run",
+    "--disable-background-networking",
+    "--disable-component-update",
+    "--disable-sync",
+    "--disable-quic",
+    "--use-angle=swiftshader",
+    "--enable-unsafe-swiftshader",
+]
+
+
+@pytest.fixture(scope="module")
+def browser() -> Iterator[object]:
+    if os.environ.get("RWORLD_SKIP_BROWSER") == "1":
+        pytest.skip("RWORLD_SKIP_BROWSER=1")
+    if not shutil.which(CHROMIUM):
+        pytest.fail(f"no Chromium at {CHROMIUM}: apt-get install chromium (make test does)")
+    from playwright.sync_api import sync_playwright
+
+    with sync_playwright() as playwright:
+        instance = playwright.chromium.launch(executable_path=CHROMIUM, args=FLAGS)
+        yield instance
+        instance.close()
+
+
+def test_viewer_shows_the_cell_and_follows_changes(browser, tmp_path: Path):
+    with running_server(f"sqlite:///{tmp_path / 'v.db'}", demo=True) as base:
+        page = browser.new_page(viewport={"width": 1280, "height": 800})  # type: ignore[attr-defined]
+        problems: list[str] = []
+        page.on("console", lambda m: problems.append(m.text) if m.type == "error" else None)
+        page.on("pageerror", lambda e: problems.append(str(e)))
+        page.goto(f"{base}/viewer/")
+        page.wait_for_selector("body[data-ready=true]", timeout=20_000)
+        assert page.text_content("#node-count") == "8"
+        assert page.evaluate("window.rworldViewer.drawn()") == 8
+        assert page.is_hidden("#no-webgl"), "WebGL did not start in headless Chromium"
+        revision = int(page.text_content("#revision") or "0")
+
+        move = {"pose": {"position": [0.6, 0.4, 0.9], "quaternion": [0, 0, 0, 1]}}
+        httpx.put(f"{base}/api/v1/worlds/demo/nodes/part/pose", json=move).raise_for_status()
+        page.wait_for_function(f"document.body.dataset.revision === '{revision + 1}'",
+                               timeout=10_000)
+        position = page.evaluate(
+            "window.rworldViewer.state.nodes.find(n => n.name === 'part').world_pose.position"
+        )
+        assert position == pytest.approx([0.6, 0.4, 0.9], abs=1e-12)
+
+        body = {"name": "camera", "kind": "frame", "parent": "table"}
+        httpx.post(f"{base}/api/v1/worlds/demo/nodes", json=body).raise_for_status()
+        page.wait_for_function("document.getElementById('node-count').textContent === '9'",
+                               timeout=10_000)
+        assert page.locator(".tree span[data-name=camera]").count() == 1
+
+        ARTIFACTS.mkdir(parents=True, exist_ok=True)
+        page.screenshot(path=str(ARTIFACTS / "viewer.png"))
+        assert problems == []
+        page.close()
