@@ -58,8 +58,9 @@ def test_viewer_shows_the_cell_and_follows_changes(browser, tmp_path: Path):
 
         move = {"pose": {"position": [0.6, 0.4, 0.9], "quaternion": [0, 0, 0, 1]}}
         httpx.put(f"{base}/api/v1/worlds/demo/nodes/part/pose", json=move).raise_for_status()
-        page.wait_for_function(f"document.body.dataset.revision === '{revision + 1}'",
-                               timeout=10_000)
+        page.wait_for_function(
+            f"document.body.dataset.revision === '{revision + 1}'", timeout=10_000
+        )
         position = page.evaluate(
             "window.rworldViewer.state.nodes.find(n => n.name === 'part').world_pose.position"
         )
@@ -67,8 +68,9 @@ def test_viewer_shows_the_cell_and_follows_changes(browser, tmp_path: Path):
 
         body = {"name": "camera", "kind": "frame", "parent": "table"}
         httpx.post(f"{base}/api/v1/worlds/demo/nodes", json=body).raise_for_status()
-        page.wait_for_function("document.getElementById('node-count').textContent === '9'",
-                               timeout=10_000)
+        page.wait_for_function(
+            "document.getElementById('node-count').textContent === '9'", timeout=10_000
+        )
         assert page.locator(".tree span[data-name=camera]").count() == 1
 
         ARTIFACTS.mkdir(parents=True, exist_ok=True)
