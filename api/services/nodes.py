@@ -102,8 +102,7 @@ def create_nodes(
     with writing(session, cache, world) as view:
         added = view.tree.add_many(nodes)
         repo.insert_nodes(session, view.world_id, added)
-        revision = view.tree.revision
-    return {"nodes": [node_out(view.tree, n) for n in added], "revision": revision + 1}
+    return {"nodes": [node_out(view.tree, n) for n in added], "revision": view.revision}
 
 
 def get_node(session: Session, cache: TreeCache, world: str, name: str) -> dict[str, Any]:
@@ -153,7 +152,7 @@ def delete_node(
         expect.check(view.tree.node(name))
         removed = view.tree.remove(name, cascade=cascade)
         repo.delete_node(session, view.world_id, name)
-        revision = view.world.revision if view.world else 0
+        revision = view.revision
     return {"deleted": removed, "revision": revision}
 
 
@@ -170,7 +169,7 @@ def move_node(
         expect.check(view.tree.node(name))
         changed = view.tree.move(name, target, relative_to)
         repo.update_nodes(session, view.world_id, changed)
-        revision = view.world.revision if view.world else 0
+        revision = view.revision
     return {
         "node": node_out(view.tree, view.tree.node(name)),
         "moved": changed[0].name,

@@ -22,17 +22,17 @@ from sqlalchemy import Engine
 from sqlalchemy.orm import Session
 
 from api.persistence import repository as repo
-from api.persistence.repository import WorldRecord
 from rworld.model.tree import WorldTree
 
 
 @dataclass
 class WorldView:
-    """What a service call sees of one world: its record and its tree."""
+    """What a service call sees of one world: its id, its tree and its revision
+    (for a write, the revision the write creates)."""
 
-    world: WorldRecord | None
     world_id: int
     tree: WorldTree
+    revision: int
 
 
 class ChangeProbe:
@@ -120,7 +120,7 @@ def reading(session: Session, cache: TreeCache, world_name: str) -> Iterator[Wor
     with cache.lock(world_id):
         tree = cache.fresh(session, world_id, revision)
         cache.mark_verified(world_name, world_id, token)
-        yield WorldView(None, world_id, tree)
+        yield WorldView(world_id, tree, revision)
     session.rollback()  # end the read transaction; nothing was written
 
 
@@ -163,7 +163,7 @@ def writing(session: Session, cache: TreeCache, world_name: str) -> Iterator[Wor
         tree = cache.fresh(session, world.id, world.revision - 1)
         start = tree.revision
         try:
-            yield WorldView(world, world.id, tree)
+            yield WorldView(world.id, tree, world.revision)
             tree.revision = world.revision
             session.commit()
         except BaseException:
