@@ -33,3 +33,68 @@ FIT_STEP = 1e-13
 
 #: ... or after this many iterations, raising NotConvergedError.
 FIT_MAX_ITERATIONS = 200
+
+# --- fixture solver (rworld.calibration.fixture) -----------------------------
+# The solver works on a problem translated and scaled so its data have unit size,
+# so the tolerances below are relative (dimensionless).
+
+#: Coefficients below this (relative to an equation's largest) are dropped after the
+#: linear elimination of leading forms, so that cancelled top-degree terms really vanish.
+POLY_COEFFICIENT_CHOP = 1e-11
+
+#: Homotopy corrector: Newton's update must fall below this (relative to |z|) within
+#: ``HOMOTOPY_CORRECTOR_ITERATIONS`` iterations for a step to be accepted.
+HOMOTOPY_CORRECTOR = 1e-10
+HOMOTOPY_CORRECTOR_ITERATIONS = 3
+
+#: The first Newton update after a prediction must be below this (relative): a larger
+#: one means the predictor left the path's basin, so the step is refused (path jumping).
+HOMOTOPY_PREDICTOR_TRUST = 1e-3
+
+#: Smallest step in the path parameter before a path is declared failed.
+HOMOTOPY_MIN_STEP = 1e-9
+
+#: The paths are tracked along real t to this radius (the usual endgame operating zone),
+#: then in log t through the checkpoints below, where a path whose endpoint Newton at
+#: t = 0 confirms as a regular root stops (within ENDGAME_REGULAR_MOVE·t of its point).
+ENDGAME_RADIUS = 0.1
+ENDGAME_CHECKPOINTS = (1e-2, 1e-4, 1e-6, 1e-8)
+ENDGAME_REGULAR_MOVE = 10.0
+
+#: A regular endpoint needs σ_min/σ_max of the augmented Jacobian above this.
+ENDGAME_REGULAR_RATIO = 1e-6
+
+#: Singular endpoints: |z_0|/|z| decays like t^(w/c), w ≥ 1 at infinity; a log-log
+#: slope above this between the last two checkpoints means infinity (c ≤ 1/slope).
+ENDGAME_INFINITY_SLOPE = 0.03
+
+#: Cauchy endgame radius for finite singular endpoints (one of the checkpoints),
+#: samples per loop (the trapezoid rule is exact for the first ENDGAME_SAMPLES·c − 1
+#: Puiseux terms), and the largest winding number tried.
+ENDGAME_LOOP_RADIUS = 1e-4
+ENDGAME_SAMPLES = 12
+ENDGAME_MAX_WINDING = 16
+
+#: A loop has closed (the path is back at its start) when it is this close (relative).
+ENDGAME_CLOSURE = 1e-6
+
+#: An endpoint whose homogenising coordinate is below this (relative to |z|) lies at infinity.
+AT_INFINITY = 1e-7
+
+#: Newton polishing at a root stops when the step is below this (relative).
+POLISH_STEP = 1e-15
+POLISH_ITERATIONS = 20
+
+#: σ_min/σ_max of the Jacobian below this marks a root singular (rank-deficient).
+SINGULAR_RATIO = 1e-8
+
+#: Two roots closer than this (relative to their size) are the same root.
+ROOT_DISTINCT = 1e-7
+
+#: A root whose imaginary parts are all below this (relative) is real.
+ROOT_REAL = 1e-7
+
+#: A solution of an over-determined block is kept when its least-squares residual is
+#: below max(this, ``OVERDETERMINED_FACTOR`` × the best residual found).
+OVERDETERMINED_ABSOLUTE = 1e-6
+OVERDETERMINED_FACTOR = 100.0
