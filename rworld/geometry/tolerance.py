@@ -56,10 +56,10 @@ HOMOTOPY_MIN_STEP = 1e-9
 
 #: The paths are tracked along real t to this radius (the usual endgame operating zone),
 #: then in log t through the checkpoints below, where a path whose endpoint Newton at
-#: t = 0 confirms as a regular root stops (within ENDGAME_REGULAR_MOVE·t of its point).
+#: t = 0 confirms as a regular root stops (within ENDGAME_REGULAR_MOVE·√t of its point).
 ENDGAME_RADIUS = 0.1
-ENDGAME_CHECKPOINTS = (1e-2, 1e-4, 1e-6, 1e-8)
-ENDGAME_REGULAR_MOVE = 10.0
+ENDGAME_CHECKPOINTS = (1e-2, 1e-4, 1e-6, 1e-8, 1e-10, 1e-12)
+ENDGAME_REGULAR_MOVE = 1.0
 
 #: A regular endpoint needs σ_min/σ_max of the augmented Jacobian above this.
 ENDGAME_REGULAR_RATIO = 1e-6
@@ -68,10 +68,9 @@ ENDGAME_REGULAR_RATIO = 1e-6
 #: slope above this between the last two checkpoints means infinity (c ≤ 1/slope).
 ENDGAME_INFINITY_SLOPE = 0.03
 
-#: Cauchy endgame radius for finite singular endpoints (one of the checkpoints),
+#: Cauchy endgame for finite singular endpoints (on the last checkpoint circle reached):
 #: samples per loop (the trapezoid rule is exact for the first ENDGAME_SAMPLES·c − 1
 #: Puiseux terms), and the largest winding number tried.
-ENDGAME_LOOP_RADIUS = 1e-4
 ENDGAME_SAMPLES = 12
 ENDGAME_MAX_WINDING = 16
 
@@ -80,6 +79,10 @@ ENDGAME_CLOSURE = 1e-6
 
 #: An endpoint whose homogenising coordinate is below this (relative to |z|) lies at infinity.
 AT_INFINITY = 1e-7
+
+#: A deflated (multiple-root) estimate is accepted only if the equations vanish to this
+#: (relative to coefficients of size 1); otherwise the roots are close but distinct.
+ROOT_RESIDUAL = 1e-11
 
 #: Newton polishing at a root stops when the step is below this (relative).
 POLISH_STEP = 1e-15
