@@ -54,7 +54,7 @@ def solve_groebner(
     number of solutions counted with multiplicity) and D.
     """
     n = len(gens)
-    G = sympy.groebner(list(polys), *gens, order="grevlex")
+    G = sympy.groebner(list(polys), *gens, order="grevlex", domain="QQ")
     if G.exprs == [1]:
         return np.zeros((0, n), dtype=complex), 0
     leading = [sympy.Poly(g, *gens).monoms(order="grevlex")[0] for g in G.exprs]
