@@ -44,7 +44,7 @@ POLY_COEFFICIENT_CHOP = 1e-11
 
 #: Homotopy corrector: Newton's update must fall below this (relative to |z|) within
 #: ``HOMOTOPY_CORRECTOR_ITERATIONS`` iterations for a step to be accepted.
-HOMOTOPY_CORRECTOR = 1e-10
+HOMOTOPY_CORRECTOR = 1e-9
 HOMOTOPY_CORRECTOR_ITERATIONS = 3
 
 #: The first Newton update after a prediction must be below this (relative): a larger
@@ -60,6 +60,11 @@ HOMOTOPY_MIN_STEP = 1e-9
 ENDGAME_RADIUS = 0.1
 ENDGAME_CHECKPOINTS = (1e-2, 1e-4, 1e-6, 1e-8, 1e-10, 1e-12)
 ENDGAME_REGULAR_MOVE = 1.0
+
+#: Steps allowed per checkpoint segment: a path needing more is ill-conditioned there
+#: (a singular endpoint, typically at infinity) and is classified from the checkpoints
+#: it reached, instead of being pushed deeper at great cost.
+ENDGAME_SEGMENT_STEPS = 30
 
 #: A regular endpoint needs σ_min/σ_max of the augmented Jacobian above this.
 ENDGAME_REGULAR_RATIO = 1e-6
