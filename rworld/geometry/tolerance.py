@@ -73,6 +73,12 @@ ENDGAME_REGULAR_RATIO = 1e-6
 #: slope above this between the last two checkpoints means infinity (c ≤ 1/slope).
 ENDGAME_INFINITY_SLOPE = 0.03
 
+#: Early exit for paths plainly going to infinity: |z_0|/|z| below this (|x| above
+#: 1000 in the problem's unit scale) and a log-log slope above the next value on the
+#: last two checkpoint intervals (a finite endpoint's slope tends to 0).
+AT_INFINITY_EARLY = 1e-3
+ENDGAME_INFINITY_SLOPE_EARLY = 0.1
+
 #: Cauchy endgame for finite singular endpoints (on the last checkpoint circle reached):
 #: samples per loop (the trapezoid rule is exact for the first ENDGAME_SAMPLES·c − 1
 #: Puiseux terms), and the largest winding number tried.
