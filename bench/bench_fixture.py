@@ -21,8 +21,10 @@ from rworld.calibration.fixture.homotopy import solve_square
 from rworld.calibration.fixture.polynomial import Polynomial
 
 EXAMPLE_1 = {
-    "elements": [{"id": "s1", "type": "sphere", "radius": 1.0},
-                 {"id": "s2", "type": "sphere", "radius": 1.0}],
+    "elements": [
+        {"id": "s1", "type": "sphere", "radius": 1.0},
+        {"id": "s2", "type": "sphere", "radius": 1.0},
+    ],
     "constraints": [
         {"type": "distance", "between": ["s1", "known_plane"], "value": 3.0},
         {"type": "distance", "between": ["s2", "known_plane"], "value": 3.0},
@@ -48,15 +50,21 @@ EXAMPLE_2 = {
 def _example1_oracle() -> int:
     x, y, z = sympy.symbols("x y z")
     R = sympy.Rational
-    s1 = [(1 - x) ** 2 + (1 - y) ** 2 + (4 - z) ** 2 - 1,
-          (R(9, 4) - x) ** 2 + (1 - y) ** 2 + (3 - z) ** 2 - R(25, 16), z**2 - 9]
+    s1 = [
+        (1 - x) ** 2 + (1 - y) ** 2 + (4 - z) ** 2 - 1,
+        (R(9, 4) - x) ** 2 + (1 - y) ** 2 + (3 - z) ** 2 - R(25, 16),
+        z**2 - 9,
+    ]
     sols1, d1 = solve_groebner([sympy.expand(e) for e in s1], [x, y, z])
     total = d1
     for c in distinct(sols1):
         if np.all(np.abs(c.imag) < 1e-6):
             cx, cy, cz = (R(round(float(v.real), 9)) for v in c)
-            s2 = [2 * y**2 + (x - 2 - z) ** 2 - 2, z**2 - 9,
-                  (x - cx) ** 2 + (y - cy) ** 2 + (z - cz) ** 2 - 16]
+            s2 = [
+                2 * y**2 + (x - 2 - z) ** 2 - 2,
+                z**2 - 9,
+                (x - cx) ** 2 + (y - cy) ** 2 + (z - cz) ** 2 - 16,
+            ]
             total += solve_groebner([sympy.expand(e) for e in s2], [x, y, z])[1]
     return total
 
@@ -82,19 +90,54 @@ def run() -> list[Result]:
     t_ex1_sympy = median_time(_example1_oracle, repeat=3)
 
     results += [
-        Result("Example 2 solve_fixture (request -> all real solutions)", t_ex2 * 1e3, "ms",
-               "sympy groebner+eig, paper eqs. 26/29/30/31", t_sympy * 1e3, "<= 10 ms"),
-        Result("Example 2 paper eqs., homotopy solve_square", t_ours * 1e3, "ms",
-               "sympy groebner+eig, same system", t_sympy * 1e3, ">= 10x faster than sympy"),
-        Result("Example 2 solve_fixture: solutions with multiplicity / distinct / real",
-               float(sol2["solutions_found"]), "count", None, None,
-               f"{sol2['solutions_found']}/{sol2['distinct_solutions']}/{sol2['real_solutions']}"
-               " (12/11/3 expected)"),
-        Result("Example 2 paper eqs.: solutions with multiplicity (ours)", float(ours.finite_paths),
-               "count", "sympy: dimension of the quotient ring", float(D), "12"),
-        Result("Example 2 paper eqs.: distinct solutions (ours)", float(len(ours.roots)), "count",
-               "sympy: distinct eigen-solutions", float(len(distinct(oracle))), "equal"),
-        Result("Example 1 solve_fixture (two spheres)", t_ex1 * 1e3, "ms",
-               "sympy groebner+eig, both stages", t_ex1_sympy * 1e3, "<= 5 ms"),
+        Result(
+            "Example 2 solve_fixture (request -> all real solutions)",
+            t_ex2 * 1e3,
+            "ms",
+            "sympy groebner+eig, paper eqs. 26/29/30/31",
+            t_sympy * 1e3,
+            "<= 10 ms",
+        ),
+        Result(
+            "Example 2 paper eqs., homotopy solve_square",
+            t_ours * 1e3,
+            "ms",
+            "sympy groebner+eig, same system",
+            t_sympy * 1e3,
+            ">= 10x faster than sympy",
+        ),
+        Result(
+            "Example 2 solve_fixture: solutions with multiplicity / distinct / real",
+            float(sol2["solutions_found"]),
+            "count",
+            None,
+            None,
+            f"{sol2['solutions_found']}/{sol2['distinct_solutions']}/{sol2['real_solutions']}"
+            " (12/11/3 expected)",
+        ),
+        Result(
+            "Example 2 paper eqs.: solutions with multiplicity (ours)",
+            float(ours.finite_paths),
+            "count",
+            "sympy: dimension of the quotient ring",
+            float(D),
+            "12",
+        ),
+        Result(
+            "Example 2 paper eqs.: distinct solutions (ours)",
+            float(len(ours.roots)),
+            "count",
+            "sympy: distinct eigen-solutions",
+            float(len(distinct(oracle))),
+            "equal",
+        ),
+        Result(
+            "Example 1 solve_fixture (two spheres)",
+            t_ex1 * 1e3,
+            "ms",
+            "sympy groebner+eig, both stages",
+            t_ex1_sympy * 1e3,
+            "<= 5 ms",
+        ),
     ]
     return results

@@ -104,15 +104,55 @@ def example2_paper_equations() -> tuple[list[sympy.Expr], list[sympy.Symbol]]:
     """Document 000's eqs. 26, 29, 30, 31 with their printed (decimal) coefficients."""
     xo, yo, x, y = sympy.symbols("x_o y_o x y")
     R = sympy.Rational
-    e26 = (2 * x - x**2 + 2 * xo - 2 * x * xo - xo**2 - R("2.5") * y - R("2.5") * x * y
-           + R("2.5") * x * xo * y - R("0.4375") * y**2 + 2 * xo * y**2 - xo**2 * y**2
-           - R("2.5") * yo - R("2.5") * x**2 * yo - 2 * y * yo - 2 * x * y * yo
-           + 2 * x * xo * y * yo - yo**2 - x**2 * yo**2 - 1)
-    e29 = (6 * x - 3 * x**2 + 2 * xo - 2 * x * xo - R("2.5") * y - R("2.5") * x * y
-           - 6 * y**2 + 2 * xo * y**2 - 2 * y * yo - 2 * x * y * yo - 3)
-    e30 = (-R("1.5625") * x - R("0.9865") * x**2 - R("1.7678") * xo - R("1.7678") * x * xo
-           + R("2.5") * y + R("2.5") * x * y - R("2.5") * x * xo * y - R("1.5625") * y**2
-           - R("1.7678") * xo * y**2 + R("2.5") * x**2 * yo + R("2.5") * yo
-           - R("1.7678") * y * yo + R("1.7678") * x * y * yo + R("2.5490"))
+    e26 = (
+        2 * x
+        - x**2
+        + 2 * xo
+        - 2 * x * xo
+        - xo**2
+        - R("2.5") * y
+        - R("2.5") * x * y
+        + R("2.5") * x * xo * y
+        - R("0.4375") * y**2
+        + 2 * xo * y**2
+        - xo**2 * y**2
+        - R("2.5") * yo
+        - R("2.5") * x**2 * yo
+        - 2 * y * yo
+        - 2 * x * y * yo
+        + 2 * x * xo * y * yo
+        - yo**2
+        - x**2 * yo**2
+        - 1
+    )
+    e29 = (
+        6 * x
+        - 3 * x**2
+        + 2 * xo
+        - 2 * x * xo
+        - R("2.5") * y
+        - R("2.5") * x * y
+        - 6 * y**2
+        + 2 * xo * y**2
+        - 2 * y * yo
+        - 2 * x * y * yo
+        - 3
+    )
+    e30 = (
+        -R("1.5625") * x
+        - R("0.9865") * x**2
+        - R("1.7678") * xo
+        - R("1.7678") * x * xo
+        + R("2.5") * y
+        + R("2.5") * x * y
+        - R("2.5") * x * xo * y
+        - R("1.5625") * y**2
+        - R("1.7678") * xo * y**2
+        + R("2.5") * x**2 * yo
+        + R("2.5") * yo
+        - R("1.7678") * y * yo
+        + R("1.7678") * x * y * yo
+        + R("2.5490")
+    )
     e31 = x**2 + y**2 - 1
     return [e26, e29, e30, e31], [xo, yo, x, y]
