@@ -108,6 +108,12 @@ ROOT_DISTINCT = 1e-7
 #: A root whose imaginary parts are all below this (relative) is real.
 ROOT_REAL = 1e-7
 
+#: A complex root with imaginary parts below this (relative) may be a real double root
+#: split by measurement noise (imaginary parts ~ √noise); its real least-squares
+#: neighbour is kept, flagged singular, if the equations hold there to the second value.
+ROOT_NEAR_REAL = 1e-3
+NEAR_REAL_RESIDUAL = 1e-6
+
 #: A solution of an over-determined block is kept when its least-squares residual is
 #: below max(this, ``OVERDETERMINED_FACTOR`` × the best residual found).
 OVERDETERMINED_ABSOLUTE = 1e-6
