@@ -51,6 +51,10 @@ HOMOTOPY_CORRECTOR_ITERATIONS = 3
 #: one means the predictor left the path's basin, so the step is refused (path jumping).
 HOMOTOPY_PREDICTOR_TRUST = 1e-3
 
+#: Step control: the next step is sized so that the predictor's error (the first Newton
+#: update) comes out near this, well inside HOMOTOPY_PREDICTOR_TRUST.
+HOMOTOPY_PREDICTOR_TARGET = 1e-4
+
 #: Smallest step in the path parameter before a path is declared failed.
 HOMOTOPY_MIN_STEP = 1e-9
 
@@ -67,7 +71,7 @@ ENDGAME_REGULAR_MOVE = 1.0
 ENDGAME_SEGMENT_STEPS = 30
 
 #: A regular endpoint needs σ_min/σ_max of the augmented Jacobian above this.
-ENDGAME_REGULAR_RATIO = 1e-6
+ENDGAME_REGULAR_RATIO = 1e-4
 
 #: Singular endpoints: |z_0|/|z| decays like t^(w/c), w ≥ 1 at infinity; a log-log
 #: slope above this between the last two checkpoints means infinity (c ≤ 1/slope).
@@ -101,6 +105,11 @@ POLISH_ITERATIONS = 20
 
 #: σ_min/σ_max of the Jacobian below this marks a root singular (rank-deficient).
 SINGULAR_RATIO = 1e-8
+
+#: Below this σ_min/σ_max after Newton, a root may be a multiple root approached only
+#: linearly (near a double root σ_min ~ √distance): deflation is tried; its result is
+#: kept only if the equations vanish there (ROOT_RESIDUAL) and the Jacobian is singular.
+DEFLATION_RATIO = 1e-5
 
 #: Two roots closer than this (relative to their size) are the same root.
 ROOT_DISTINCT = 1e-7
