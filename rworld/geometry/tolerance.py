@@ -77,9 +77,10 @@ ENDGAME_REGULAR_RATIO = 1e-4
 #: slope above this between the last two checkpoints means infinity (c ≤ 1/slope).
 ENDGAME_INFINITY_SLOPE = 0.03
 
-#: Early exit for paths plainly going to infinity: |z_0|/|z| below this (|x| above
-#: 1e5 in the problem's unit scale, far beyond any chart coordinate of a real fixture) and a log-log slope above the next value on the
-#: last two checkpoint intervals (a finite endpoint's slope tends to 0).
+#: Early exit for paths plainly going to infinity: |z_0|/|z| below this (|x| above 1e5
+#: in the problem's unit scale, far beyond any chart coordinate of a real fixture) and a
+#: log-log slope above the next value on the last two checkpoint intervals (a finite
+#: endpoint's slope tends to 0).
 AT_INFINITY_EARLY = 1e-5
 ENDGAME_INFINITY_SLOPE_EARLY = 0.1
 
