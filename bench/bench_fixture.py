@@ -82,6 +82,11 @@ def run() -> list[Result]:
         polys.append(Polynomial(4, {m: float(c) for m, c in poly.terms()}))
     t_ours = median_time(lambda: solve_square(polys, np.random.default_rng(3)), repeat=7)
     ours = solve_square(polys, np.random.default_rng(3))
+    line_groups = [[0, 1], [2, 3]]  # (x_o, y_o), (x, y): what solve_fixture uses for a line
+    t_ours2 = median_time(
+        lambda: solve_square(polys, np.random.default_rng(3), line_groups), repeat=7
+    )
+    ours2 = solve_square(polys, np.random.default_rng(3), line_groups)
     t_sympy = median_time(lambda: solve_groebner(eqs, gens), repeat=3)
     oracle, D = solve_groebner(eqs, gens)
 
@@ -99,7 +104,16 @@ def run() -> list[Result]:
             "<= 10 ms",
         ),
         Result(
-            "Example 2 paper eqs., homotopy solve_square",
+            f"Example 2 paper eqs., 2-homogeneous homotopy ({ours2.paths} paths, "
+            f"{ours2.finite_paths} finite, {len(ours2.roots)} distinct)",
+            t_ours2 * 1e3,
+            "ms",
+            "sympy groebner+eig, same system",
+            t_sympy * 1e3,
+            ">= 10x faster than sympy",
+        ),
+        Result(
+            f"Example 2 paper eqs., total-degree homotopy ({ours.paths} paths)",
             t_ours * 1e3,
             "ms",
             "sympy groebner+eig, same system",
