@@ -9,6 +9,7 @@ Conversions to and from quaternions go through ``scipy.spatial.transform.Rotatio
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 
 import numpy as np
@@ -80,7 +81,7 @@ def as_rotation(R: ArrayLike, what: str = "rotation") -> Array:
         raise InvalidGeometryError(
             f"{what} is a reflection (det R = −1), not a rotation; flip one axis"
         )
-    return nearest_rotation(R) if error > 0 else R
+    return nearest_rotation(R) if error > tolerance.ROTATION_ROUNDOFF else R
 
 
 def as_pose(T: ArrayLike, what: str = "pose") -> Array:
@@ -134,8 +135,47 @@ def canonical_quaternion(q: ArrayLike) -> Array:
 
 
 def quaternion_from_rotation(R: ArrayLike) -> Array:
-    """Scalar-last unit quaternion [x, y, z, w] of a rotation matrix, with w >= 0."""
-    return canonical_quaternion(Rotation.from_matrix(np.asarray(R, dtype=float)).as_quat())
+    """Scalar-last unit quaternion [x, y, z, w] of a rotation matrix, with w >= 0.
+
+    Shepperd's method (1978): the largest of the four squared components is taken
+    from the diagonal and the rest from off-diagonal sums, so no branch divides by
+    a small number. Written out rather than through ``Rotation.from_matrix``
+    because scipy's per-call overhead (about 44 µs measured here) is ten times a
+    whole pose lookup; tests check it against scipy on random rotations.
+    """
+    return np.array(quaternion_tuple(np.asarray(R, dtype=float).tolist()))
+
+
+def quaternion_tuple(rows: list[list[float]]) -> tuple[float, float, float, float]:
+    """:func:`quaternion_from_rotation` on the nested rows of a 3×3 (or 4×4) matrix."""
+    r0, r1, r2 = rows[0], rows[1], rows[2]
+    m00, m01, m02, m10, m11, m12, m20, m21, m22 = (
+        r0[0],
+        r0[1],
+        r0[2],
+        r1[0],
+        r1[1],
+        r1[2],
+        r2[0],
+        r2[1],
+        r2[2],
+    )
+    trace = m00 + m11 + m22
+    if trace >= max(m00, m11, m22):
+        w = math.sqrt(max(1.0 + trace, 0.0)) / 2.0
+        x, y, z = (m21 - m12) / (4 * w), (m02 - m20) / (4 * w), (m10 - m01) / (4 * w)
+    elif m00 >= m11 and m00 >= m22:
+        x = math.sqrt(max(1.0 + m00 - m11 - m22, 0.0)) / 2.0
+        w, y, z = (m21 - m12) / (4 * x), (m01 + m10) / (4 * x), (m02 + m20) / (4 * x)
+    elif m11 >= m22:
+        y = math.sqrt(max(1.0 - m00 + m11 - m22, 0.0)) / 2.0
+        w, x, z = (m02 - m20) / (4 * y), (m01 + m10) / (4 * y), (m12 + m21) / (4 * y)
+    else:
+        z = math.sqrt(max(1.0 - m00 - m11 + m22, 0.0)) / 2.0
+        w, x, y = (m10 - m01) / (4 * z), (m02 + m20) / (4 * z), (m12 + m21) / (4 * z)
+    norm = math.sqrt(x * x + y * y + z * z + w * w)
+    sign = -1.0 if w < 0 else 1.0  # the canonical sign: w >= 0
+    return (sign * x / norm, sign * y / norm, sign * z / norm, sign * w / norm)
 
 
 def position_quaternion_from_pose(T: ArrayLike) -> tuple[Array, Array]:
@@ -209,7 +249,9 @@ def stack_points(points: Sequence[ArrayLike], what: str = "points") -> Array:
     """
     array = np.asarray(points, dtype=float) if len(points) else np.zeros((0, 3))
     if array.ndim != 2 or array.shape[1] != 3:
-        raise InvalidGeometryError(f"{what} must be a list of [x, y, z] triples, got shape {array.shape}")
+        raise InvalidGeometryError(
+            f"{what} must be a list of [x, y, z] triples, got shape {array.shape}"
+        )
     if not np.all(np.isfinite(array)):
         raise InvalidGeometryError(f"{what} contain NaN or infinite values; give finite numbers")
     return array

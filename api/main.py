@@ -1,0 +1,79 @@
+"""The application factory. Nothing happens at import time: ``create_app(settings)``
+builds the engine, the cache and the routes."""
+
+from __future__ import annotations
+
+from collections.abc import AsyncIterator
+from contextlib import asynccontextmanager
+from pathlib import Path
+
+from fastapi import FastAPI
+from fastapi.middleware.cors import CORSMiddleware
+from fastapi.staticfiles import StaticFiles
+
+from api import errors
+from api.fastpath import PoseLookupFastPath
+from api.limits import BodySizeLimit
+from api.persistence import db
+from api.routers import health, nodes, worlds
+from api.services import demo
+from api.services.store import ChangeProbe, TreeCache
+from api.settings import Settings
+from rworld import __version__
+
+API_PREFIX = "/api/v1"
+VIEWER = Path(__file__).parent / "static" / "viewer"
+
+DESCRIPTION = """
+The world model of a robot workcell: devices, objects, sensors and frames in a
+tree of rigid and non-rigid affixments, calibrated from touch measurements.
+
+* Poses are `{"matrix": 4×4 row-major}` or `{"position", "quaternion": [x, y, z, w]}`;
+  metres and radians. `GET /worlds/{world}/poses/{b}?relative_to={a}` returns `T_a_b`.
+* Errors are RFC 9457 problem details with a stable `code`.
+"""
+
+
+def create_app(settings: Settings | None = None) -> FastAPI:
+    settings = settings or Settings.from_env()
+    if settings.migrate_on_start:
+        db.upgrade(settings.database_url)
+    engine = db.make_engine(settings.database_url, settings.sqlite_busy_timeout_ms)
+
+    probe = ChangeProbe(engine)
+
+    @asynccontextmanager
+    async def lifespan(_app: FastAPI) -> AsyncIterator[None]:
+        yield
+        probe.close()
+        engine.dispose()
+
+    app = FastAPI(
+        title="rworld",
+        version=__version__,
+        description=DESCRIPTION,
+        lifespan=lifespan,
+    )
+    app.state.settings = settings
+    app.state.engine = engine
+    app.state.sessionmaker = db.make_sessionmaker(engine)
+    app.state.tree_cache = TreeCache(probe)
+    if settings.seed_demo:
+        with app.state.sessionmaker() as session:
+            demo.seed_if_empty(session, app.state.tree_cache)
+    errors.install(app)
+    for router in (health.router, worlds.router, nodes.router, nodes.lookups):
+        app.include_router(router, prefix=API_PREFIX)
+    app.mount("/viewer", StaticFiles(directory=VIEWER, html=True), name="viewer")
+    # Outermost last: CORS (and later authentication) must wrap the lookup fast path.
+    app.add_middleware(PoseLookupFastPath, prefix=f"{API_PREFIX}/worlds/")
+    app.add_middleware(BodySizeLimit, max_bytes=settings.max_body_bytes)
+    if settings.cors_origins:
+        app.add_middleware(
+            CORSMiddleware,
+            allow_origins=list(settings.cors_origins),
+            allow_methods=["*"],
+            allow_headers=["*"],
+            expose_headers=["ETag", "Location"],
+        )
+    return app
