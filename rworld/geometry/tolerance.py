@@ -91,7 +91,7 @@ ENDGAME_INFINITY_SLOPE_EARLY = 0.1
 #: Cauchy endgame for finite singular endpoints (on the last checkpoint circle reached):
 #: samples per loop (the trapezoid rule is exact for the first ENDGAME_SAMPLES·c − 1
 #: Puiseux terms), and the largest winding number tried.
-ENDGAME_SAMPLES = 8
+ENDGAME_SAMPLES = 4
 ENDGAME_MAX_WINDING = 16
 
 #: A loop has closed (the path is back at its start) when it is this close (relative).
