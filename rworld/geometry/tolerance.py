@@ -33,3 +33,36 @@ FIT_STEP = 1e-13
 
 #: ... or after this many iterations, raising NotConvergedError.
 FIT_MAX_ITERATIONS = 200
+
+#: Singular-value ratio (σ_k / σ_1 of the centred point cloud) below which fitted points
+#: count as collinear (plane, circle) or coplanar (sphere). Larger than DEGENERATE_RATIO
+#: because the scatter-matrix eigenvalues carry absolute round-off of about eps·λ1, so an
+#: exactly collinear set shows a ratio near sqrt(eps) ≈ 1.5e-8, not 0: 1e-7 means a
+#: spread across the line below 1e-7 of its length (100 nm over 1 m), which defines nothing.
+FIT_DEGENERATE_RATIO = 1e-7
+
+#: Points whose RMS spread about their centroid is below this (metres, relative to
+#: max(1, |centroid|)) are coincident: they define no direction at all.
+COINCIDENT_SPREAD = 1e-12
+
+#: When the iterative fit's trial step fails to lower the sum of squares and the step is
+#: below this (relative to the data scale), the fit sits on the round-off floor of the
+#: cost: it has converged as far as float64 allows (the step can no longer reach FIT_STEP).
+FIT_STAGNATION_STEP = 1e-9
+
+#: A plane's orientation point (outside_point) nearer to the plane than this (metres,
+#: relative to the data scale) cannot say which side is outside.
+ORIENTATION_DISTANCE = 1e-9
+
+#: Sine of the angle below which two directions count as parallel in an intersection
+#: (line-line, line-plane, plane-plane, three planes).
+PARALLEL_SINE = 1e-9
+
+#: Frames without orientation (C1) form an intersection point from nominal features only
+#: when their directions make at least this sine (≈ 0.57°): nearer to parallel, the point
+#: is far away and carries the measurement errors amplified by 1/sine.
+C1_MIN_SINE = 1e-2
+
+#: Two skew lines whose nominal closest distance is below this (metres) are treated as
+#: intersecting in C1 (one point, the midpoint); otherwise both closest points are used.
+INTERSECTING_LINES_DISTANCE = 1e-9

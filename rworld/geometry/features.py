@@ -1,0 +1,326 @@
+"""Geometric features: plane, line, circle, sphere, cylinder and point.
+
+Each feature is a frozen dataclass holding float arrays (metres, unit vectors
+normalised on construction, non-finite values refused). ``transformed(T_a_b)``
+maps a feature given in frame b to frame a. ``to_dict()`` / ``from_dict()``
+read and write the canonical JSON geometry of API.md:
+
+- plane ``{"normal": unit n, "offset": c, "point": p}`` meaning ``n·x + c = 0``
+  (``point`` = −c n is written, and ignored on reading);
+- line and cylinder axis ``{"point": p, "direction": unit d}`` (+ ``"radius"``);
+- circle ``{"center", "normal", "radius"}``; sphere ``{"center", "radius"}``;
+- point ``{"center"}``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass
+from typing import Any, ClassVar, Union
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from rworld.errors import InvalidGeometryError
+from rworld.geometry import tolerance
+from rworld.geometry.transforms import as_pose, finite_array, rotate_vectors, transform_points
+
+Array = NDArray[np.float64]
+
+
+def unit_vector(values: ArrayLike, what: str) -> Array:
+    """``values`` (3,) normalised to length 1.
+
+    Raises
+    ------
+    InvalidGeometryError
+        On a wrong shape, non-finite values or a (near) zero vector.
+    """
+    v = finite_array(values, (3,), what)
+    norm = float(np.linalg.norm(v))
+    if norm < tolerance.ZERO_LENGTH:
+        raise InvalidGeometryError(f"{what} has zero length; give a non-zero 3-vector")
+    return v / norm
+
+
+def _vector(values: ArrayLike, what: str) -> Array:
+    return finite_array(values, (3,), what).copy()
+
+
+def _scalar(value: Any, what: str) -> float:
+    try:
+        x = float(value)
+    except (TypeError, ValueError) as exc:
+        raise InvalidGeometryError(f"{what} must be a number: {exc}") from exc
+    if not np.isfinite(x):
+        raise InvalidGeometryError(f"{what} is NaN or infinite; give a finite number")
+    return x
+
+
+def _radius(value: Any, what: str = "radius") -> float:
+    r = _scalar(value, what)
+    if r <= 0.0:
+        raise InvalidGeometryError(f"{what} must be positive (metres), got {r}")
+    return r
+
+
+def _field(data: Mapping[str, Any], key: str, kind: str) -> Any:
+    if not isinstance(data, Mapping):
+        raise InvalidGeometryError(
+            f"a {kind} must be an object with fields, got {type(data).__name__}"
+        )
+    if key not in data:
+        raise InvalidGeometryError(f"a {kind} needs the field {key!r}")
+    return data[key]
+
+
+def _lst(v: Array) -> list[float]:
+    return [float(x) for x in v]
+
+
+@dataclass(frozen=True, eq=False)
+class Plane:
+    """The plane ``n·x + c = 0``: unit ``normal`` n (3,) and ``offset`` c (m)."""
+
+    normal: Array
+    offset: float
+    kind: ClassVar[str] = "plane"
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "normal", unit_vector(self.normal, "plane normal"))
+        object.__setattr__(self, "offset", _scalar(self.offset, "plane offset"))
+
+    @property
+    def point(self) -> Array:
+        """The point of the plane closest to the origin, −c n, shape (3,)."""
+        return -self.offset * self.normal
+
+    @classmethod
+    def from_point_normal(cls, point: ArrayLike, normal: ArrayLike) -> Plane:
+        """The plane through ``point`` (3,) with ``normal`` (3,, normalised here)."""
+        n = unit_vector(normal, "plane normal")
+        return cls(n, -float(n @ _vector(point, "plane point")))
+
+    def signed_distance(self, P: ArrayLike) -> Array:
+        """n·p + c for points (N, 3) or (3,): positive on the side the normal points to."""
+        return np.asarray(P, dtype=float) @ self.normal + self.offset
+
+    def flipped(self) -> Plane:
+        """The same plane with the opposite normal."""
+        return Plane(-self.normal, -self.offset)
+
+    def transformed(self, T_a_b: ArrayLike) -> Plane:
+        """This plane (given in frame b) expressed in frame a."""
+        T = as_pose(T_a_b)
+        return Plane.from_point_normal(
+            transform_points(T, self.point), rotate_vectors(T, self.normal)
+        )
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "normal": _lst(self.normal),
+            "offset": float(self.offset),
+            "point": _lst(self.point),
+        }
+
+    @classmethod
+    def from_dict(cls, data: Mapping[str, Any]) -> Plane:
+        return cls(_field(data, "normal", "plane"), _field(data, "offset", "plane"))
+
+
+@dataclass(frozen=True, eq=False)
+class Line:
+    """The line ``point + s·direction``: ``point`` (3,) m, unit ``direction`` (3,)."""
+
+    point: Array
+    direction: Array
+    kind: ClassVar[str] = "line"
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "point", _vector(self.point, "line point"))
+        object.__setattr__(self, "direction", unit_vector(self.direction, "line direction"))
+
+    def distance(self, P: ArrayLike) -> Array:
+        """Unsigned distances (N,) of points (N, 3) to the line."""
+        Q = np.asarray(P, dtype=float) - self.point
+        return np.linalg.norm(Q - np.outer(Q @ self.direction, self.direction), axis=-1)
+
+    def project(self, p: ArrayLike) -> Array:
+        """The point of the line closest to ``p`` (3,)."""
+        q = np.asarray(p, dtype=float) - self.point
+        return self.point + (q @ self.direction) * self.direction
+
+    def flipped(self) -> Line:
+        return Line(self.point, -self.direction)
+
+    def transformed(self, T_a_b: ArrayLike) -> Line:
+        T = as_pose(T_a_b)
+        return Line(transform_points(T, self.point), rotate_vectors(T, self.direction))
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"point": _lst(self.point), "direction": _lst(self.direction)}
+
+    @classmethod
+    def from_dict(cls, data: Mapping[str, Any]) -> Line:
+        return cls(_field(data, "point", "line"), _field(data, "direction", "line"))
+
+
+@dataclass(frozen=True, eq=False)
+class Circle:
+    """A circle in space: ``center`` (3,) m, unit ``normal`` of its plane, ``radius`` m."""
+
+    center: Array
+    normal: Array
+    radius: float
+    kind: ClassVar[str] = "circle"
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "center", _vector(self.center, "circle center"))
+        object.__setattr__(self, "normal", unit_vector(self.normal, "circle normal"))
+        object.__setattr__(self, "radius", _radius(self.radius, "circle radius"))
+
+    @property
+    def plane(self) -> Plane:
+        return Plane.from_point_normal(self.center, self.normal)
+
+    def distance(self, P: ArrayLike) -> Array:
+        """Unsigned distances (N,) in space of points (N, 3) to the circle."""
+        Q = np.asarray(P, dtype=float) - self.center
+        h = Q @ self.normal
+        rho = np.linalg.norm(Q - np.outer(h, self.normal), axis=-1)
+        return np.hypot(h, rho - self.radius)
+
+    def transformed(self, T_a_b: ArrayLike) -> Circle:
+        T = as_pose(T_a_b)
+        return Circle(transform_points(T, self.center), rotate_vectors(T, self.normal), self.radius)
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "center": _lst(self.center),
+            "normal": _lst(self.normal),
+            "radius": float(self.radius),
+        }
+
+    @classmethod
+    def from_dict(cls, data: Mapping[str, Any]) -> Circle:
+        return cls(
+            _field(data, "center", "circle"),
+            _field(data, "normal", "circle"),
+            _field(data, "radius", "circle"),
+        )
+
+
+@dataclass(frozen=True, eq=False)
+class Sphere:
+    """A sphere: ``center`` (3,) m and ``radius`` m."""
+
+    center: Array
+    radius: float
+    kind: ClassVar[str] = "sphere"
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "center", _vector(self.center, "sphere center"))
+        object.__setattr__(self, "radius", _radius(self.radius, "sphere radius"))
+
+    def signed_distance(self, P: ArrayLike) -> Array:
+        """|p − center| − radius (N,): positive outside."""
+        return np.linalg.norm(np.asarray(P, dtype=float) - self.center, axis=-1) - self.radius
+
+    def transformed(self, T_a_b: ArrayLike) -> Sphere:
+        return Sphere(transform_points(as_pose(T_a_b), self.center), self.radius)
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"center": _lst(self.center), "radius": float(self.radius)}
+
+    @classmethod
+    def from_dict(cls, data: Mapping[str, Any]) -> Sphere:
+        return cls(_field(data, "center", "sphere"), _field(data, "radius", "sphere"))
+
+
+@dataclass(frozen=True, eq=False)
+class Cylinder:
+    """A circular cylinder: axis ``point`` (3,) m, unit axis ``direction``, ``radius`` m."""
+
+    point: Array
+    direction: Array
+    radius: float
+    kind: ClassVar[str] = "cylinder"
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "point", _vector(self.point, "cylinder axis point"))
+        object.__setattr__(self, "direction", unit_vector(self.direction, "cylinder direction"))
+        object.__setattr__(self, "radius", _radius(self.radius, "cylinder radius"))
+
+    @property
+    def axis(self) -> Line:
+        return Line(self.point, self.direction)
+
+    def signed_distance(self, P: ArrayLike) -> Array:
+        """Distance to the axis minus the radius (N,): positive outside."""
+        return self.axis.distance(P) - self.radius
+
+    def transformed(self, T_a_b: ArrayLike) -> Cylinder:
+        T = as_pose(T_a_b)
+        return Cylinder(
+            transform_points(T, self.point), rotate_vectors(T, self.direction), self.radius
+        )
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "point": _lst(self.point),
+            "direction": _lst(self.direction),
+            "radius": float(self.radius),
+        }
+
+    @classmethod
+    def from_dict(cls, data: Mapping[str, Any]) -> Cylinder:
+        return cls(
+            _field(data, "point", "cylinder"),
+            _field(data, "direction", "cylinder"),
+            _field(data, "radius", "cylinder"),
+        )
+
+
+@dataclass(frozen=True, eq=False)
+class Point:
+    """A point feature: ``center`` (3,) m."""
+
+    center: Array
+    kind: ClassVar[str] = "point"
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "center", _vector(self.center, "point center"))
+
+    def transformed(self, T_a_b: ArrayLike) -> Point:
+        return Point(transform_points(as_pose(T_a_b), self.center))
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"center": _lst(self.center)}
+
+    @classmethod
+    def from_dict(cls, data: Mapping[str, Any]) -> Point:
+        return cls(_field(data, "center", "point"))
+
+
+Feature = Union[Plane, Line, Circle, Sphere, Cylinder, Point]  # noqa: UP007
+
+FEATURE_TYPES: dict[str, type[Any]] = {
+    cls.kind: cls for cls in (Plane, Line, Circle, Sphere, Cylinder, Point)
+}
+
+
+def feature_from_dict(kind: str, data: Mapping[str, Any]) -> Feature:
+    """The feature of ``kind`` from its canonical geometry.
+
+    Raises
+    ------
+    InvalidGeometryError
+        On an unknown kind, a missing field, a wrong shape or non-finite values.
+    """
+    try:
+        cls = FEATURE_TYPES[kind]
+    except (KeyError, TypeError):
+        raise InvalidGeometryError(
+            f"unknown feature kind {kind!r}; use one of {sorted(FEATURE_TYPES)}"
+        ) from None
+    return cls.from_dict(data)  # type: ignore[no-any-return]

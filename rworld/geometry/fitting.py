@@ -1,0 +1,861 @@
+"""Orthogonal (geometric, "Gaussian") least-squares fits of features to probed points.
+
+Every fit minimises the sum of squared *orthogonal* distances of the points to the
+feature, as metrology standards (ISO 10360-6) define it; no algebraic fit is ever
+returned as the answer.
+
+- plane and line: closed form (document 001, section 3): the plane passes through
+  the centroid with the normal along the eigenvector of the smallest eigenvalue of
+  the centred 3×3 scatter matrix; the line through the centroid along the largest.
+  The data are centred *before* the scatter is formed, so points 100 m from the
+  origin lose nothing to cancellation.
+- circle in 3D, sphere, cylinder: an algebraic or PCA start, then Gauss–Newton with
+  Levenberg–Marquardt damping on the true orthogonal distances, in centred
+  coordinates and a minimal local parametrisation, stopped when the step falls below
+  ``tolerance.FIT_STEP`` (relative to the data scale) or the cost sits on its
+  round-off floor. A small dedicated solver rather than ``scipy.optimize.least_squares``:
+  the Jacobians are analytic and tiny (≤ 6 columns), and scipy's per-call overhead
+  would dominate the 10³-point fits.
+- point: the mean of repeated probes.
+
+Every fit returns a :class:`FitResult`: the feature (canonical geometry of API.md),
+one residual per fitted point, rms, max |residual|, and the covariance of the
+canonical parameters estimated from the residuals (σ̂² (JᵀJ)⁻¹ with
+σ̂² = Σr²/(N − p), propagated from the minimal parametrisation to the canonical one,
+so it is rank-deficient along the unit-norm constraints).
+
+Points are probe-centre positions (N, 3) in metres in any one frame; the feature is
+returned in that frame.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from rworld.errors import (
+    DegenerateGeometryError,
+    InvalidGeometryError,
+    NotConvergedError,
+    UnderdeterminedError,
+)
+from rworld.geometry import tolerance
+from rworld.geometry.features import Circle, Cylinder, Feature, Line, Plane, Point, Sphere
+from rworld.geometry.transforms import finite_array, stack_points
+
+Array = NDArray[np.float64]
+
+KINDS = ("plane", "line", "circle", "sphere", "cylinder", "point")
+MATERIALS = ("outside", "inside")
+
+#: Minimum number of points each kind needs.
+MIN_POINTS = {"plane": 3, "line": 2, "circle": 3, "sphere": 4, "cylinder": 5, "point": 1}
+
+#: Names of the canonical parameters the covariance refers to, in order.
+COVARIANCE_PARAMETERS: dict[str, tuple[str, ...]] = {
+    "plane": ("normal_x", "normal_y", "normal_z", "offset"),
+    "line": ("point_x", "point_y", "point_z", "direction_x", "direction_y", "direction_z"),
+    "circle": (
+        "center_x",
+        "center_y",
+        "center_z",
+        "normal_x",
+        "normal_y",
+        "normal_z",
+        "radius",
+    ),
+    "sphere": ("center_x", "center_y", "center_z", "radius"),
+    "cylinder": (
+        "point_x",
+        "point_y",
+        "point_z",
+        "direction_x",
+        "direction_y",
+        "direction_z",
+        "radius",
+    ),
+    "point": ("center_x", "center_y", "center_z"),
+}
+
+
+@dataclass(frozen=True, eq=False)
+class FitResult:
+    """The outcome of one fit.
+
+    Attributes
+    ----------
+    kind : str
+        ``plane``, ``line``, ``circle``, ``sphere``, ``cylinder`` or ``point``.
+    feature : Feature
+        The fitted feature, probe-radius compensated, in the frame of the points.
+    residuals : ndarray, shape (N,)
+        One per fitted point, in the order given, metres: signed along the normal for
+        a plane; |p − c| − r (positive outside, r the probe-centre radius) for a sphere
+        and a cylinder; the unsigned distance in space for a line, a circle and a point.
+    rms, max_abs_residual : float
+        sqrt(mean(r²)) and max |r| (m).
+    n_points : int
+        Number of fitted points (the orientation point of a plane is not fitted).
+    covariance : ndarray or None
+        Covariance of the canonical parameters named by ``covariance_parameters``
+        (m², m·1, 1), estimated from the residuals; ``None`` when N equals the
+        number of free parameters (no redundancy).
+    covariance_parameters : tuple of str
+    iterations : int
+        Gauss–Newton iterations (0 for the closed-form fits).
+    """
+
+    kind: str
+    feature: Feature
+    residuals: Array
+    rms: float
+    max_abs_residual: float
+    n_points: int
+    covariance: Array | None
+    covariance_parameters: tuple[str, ...]
+    iterations: int = 0
+
+    def geometry(self) -> dict[str, Any]:
+        """The canonical JSON geometry of the fitted feature (API.md)."""
+        return self.feature.to_dict()
+
+
+# --------------------------------------------------------------------------- helpers
+
+
+def perpendicular_basis(n: ArrayLike) -> tuple[Array, Array]:
+    """Two unit vectors (u, v) with (u, v, n) a right-handed orthonormal basis.
+
+    Deterministic: u is built from the coordinate axis least aligned with ``n``.
+    """
+    n = np.asarray(n, dtype=float)
+    e = np.zeros(3)
+    e[int(np.argmin(np.abs(n)))] = 1.0
+    u = np.cross(n, e)
+    u /= np.linalg.norm(u)
+    v = np.cross(n, u)
+    return u, v
+
+
+def _points(points: ArrayLike | Sequence[ArrayLike], kind: str) -> Array:
+    if isinstance(points, np.ndarray):
+        P = np.asarray(points, dtype=float)
+        if P.ndim != 2 or P.shape[1] != 3:
+            raise InvalidGeometryError(f"points must have shape (N, 3), got {P.shape}")
+        if not np.all(np.isfinite(P)):
+            raise InvalidGeometryError("points contain NaN or infinite values; give finite numbers")
+    else:
+        P = stack_points(list(points))  # type: ignore[arg-type]
+    need = MIN_POINTS[kind]
+    if len(P) < need:
+        raise UnderdeterminedError(
+            f"a {kind} needs at least {need} points, got {len(P)}; probe more points"
+        )
+    return P
+
+
+@dataclass(frozen=True)
+class _Centred:
+    """Centred data: Q = P − centroid, the scatter QᵀQ and its eigen-decomposition."""
+
+    centroid: Array
+    Q: Array  # P − centroid (− m when the caller asked for the cheap form)
+    eigenvalues: Array  # ascending
+    eigenvectors: Array  # columns
+    scale: float  # RMS distance of the points to their centroid (m)
+    offset: Array  # what Q still has to lose to be exactly centred (zeros by default)
+
+
+def _centre(P: Array, kind: str, exact_q: bool = True) -> _Centred:
+    """Centre the points; the scatter is formed from centred data (no cancellation).
+
+    The means are BLAS products with a weight vector (far faster than ``mean(axis=0)``
+    on (N, 3) data); the round-off m of the first mean is measured on the centred
+    data and folded back (into the centroid and, exactly, into the scatter). With
+    ``exact_q=False`` the returned Q keeps that tiny offset m (the caller corrects
+    for it), saving one pass over large data.
+    """
+    N = len(P)
+    w = np.full(N, 1.0 / N)
+    centroid = w @ P
+    Q = P - centroid
+    m = w @ Q  # round-off of the first mean
+    S = Q.T @ Q - N * np.outer(m, m)
+    centroid = centroid + m
+    if exact_q and np.any(m != 0.0):
+        Q = Q - m
+    lam, V = np.linalg.eigh(S)
+    lam = np.clip(lam, 0.0, None)
+    scale = float(np.sqrt(lam.sum() / N))
+    if scale <= tolerance.COINCIDENT_SPREAD * max(1.0, float(np.linalg.norm(centroid))):
+        raise DegenerateGeometryError(
+            f"all {len(P)} points coincide (spread {scale:.3g} m); a {kind} needs points "
+            "spread over the feature: probe at distinct places"
+        )
+    return _Centred(centroid, Q, lam, V, scale, m if not exact_q else np.zeros(3))
+
+
+def _check_not_collinear(c: _Centred, kind: str) -> None:
+    ratio = float(np.sqrt(c.eigenvalues[1] / c.eigenvalues[2]))
+    if ratio < tolerance.FIT_DEGENERATE_RATIO:
+        raise DegenerateGeometryError(
+            f"{len(c.Q)} collinear points cannot define a {kind} (spread across the line is "
+            f"{ratio:.3g} of the spread along it); probe at least one point off the line"
+        )
+
+
+def _check_not_coplanar(c: _Centred, kind: str) -> None:
+    ratio = float(np.sqrt(c.eigenvalues[0] / c.eigenvalues[2]))
+    if ratio < tolerance.FIT_DEGENERATE_RATIO:
+        raise DegenerateGeometryError(
+            f"{len(c.Q)} coplanar points cannot define a {kind} (it is not unique through "
+            "a plane curve); probe at least one point off their plane"
+        )
+
+
+def _check_probe(probe_radius: float, material: str) -> float:
+    rp = float(probe_radius)
+    if not np.isfinite(rp) or rp < 0.0:
+        raise InvalidGeometryError(
+            f"probe_radius must be a finite number >= 0 (m), got {probe_radius}"
+        )
+    if material not in MATERIALS:
+        raise InvalidGeometryError(f"material must be 'outside' or 'inside', got {material!r}")
+    return rp
+
+
+def _compensated_radius(r: float, rp: float, material: str, kind: str) -> float:
+    """Surface radius from the probe-centre radius: toward the material by ``rp``."""
+    surface = r - rp if material == "outside" else r + rp
+    if surface <= 0.0:
+        raise InvalidGeometryError(
+            f"probe radius {rp} m is not smaller than the fitted probe-centre radius {r:.6g} m "
+            f"of the {kind}; with material 'outside' the probe must be smaller than the "
+            "feature (or the material is 'inside')"
+        )
+    return surface
+
+
+def _covariance(
+    H: Array, cost: float, n_dof: int, G: Array, weights: Array | None = None
+) -> Array | None:
+    """σ̂² G H⁻¹ Gᵀ with σ̂² = cost / n_dof; None without redundancy."""
+    if n_dof <= 0:
+        return None
+    if weights is None:
+        Hinv = np.linalg.inv(H)
+    else:  # invert the scaled (well-conditioned) matrix
+        W = np.diag(weights)
+        Hinv = W @ np.linalg.inv(W @ H @ W) @ W
+    cov = (cost / n_dof) * (G @ Hinv @ G.T)
+    return 0.5 * (cov + cov.T)
+
+
+def _result(
+    kind: str, feature: Feature, residuals: Array, covariance: Array | None, iterations: int = 0
+) -> FitResult:
+    r = np.asarray(residuals, dtype=float)
+    return FitResult(
+        kind=kind,
+        feature=feature,
+        residuals=r,
+        rms=float(np.sqrt(np.mean(r * r))),
+        max_abs_residual=float(np.max(np.abs(r))),
+        n_points=len(r),
+        covariance=covariance,
+        covariance_parameters=COVARIANCE_PARAMETERS[kind],
+        iterations=iterations,
+    )
+
+
+def _gauss_newton(
+    fun: Callable[[Any], tuple[Array, Array]],
+    apply: Callable[[Any, Array], Any],
+    state: Any,
+    weights: Array,
+    kind: str,
+) -> tuple[Any, Array, Array, int]:
+    """Minimise |r|² by Gauss–Newton with Levenberg–Marquardt damping.
+
+    ``fun(state) -> (r (m,), J (m, p))``; ``apply(state, step (p,)) -> state``.
+    ``weights`` (p,) turn a step into relative units (1/scale for lengths, 1 for
+    angles). Converged when max |weights·step| < ``FIT_STEP``, or when a step below
+    ``FIT_STAGNATION_STEP`` no longer lowers the cost (round-off floor).
+
+    Raises
+    ------
+    NotConvergedError
+        After ``FIT_MAX_ITERATIONS`` or when damping cannot find a descent step.
+    DegenerateGeometryError
+        When JᵀJ is singular at the start (parameters not determined by the points).
+    """
+    r, J = fun(state)
+    cost = float(r @ r)
+    lam = 0.0
+    W = np.diag(weights)
+    Winv = np.diag(1.0 / weights)
+    for iteration in range(1, tolerance.FIT_MAX_ITERATIONS + 1):
+        # Solve in relative units (columns scaled) so the system is well conditioned.
+        Js = J @ Winv
+        H = Js.T @ Js
+        g = Js.T @ r
+        while True:
+            A = H + lam * np.diag(np.diag(H))
+            try:
+                step = -(Winv @ np.linalg.solve(A, g))
+            except np.linalg.LinAlgError:
+                step = None
+            if step is None or not np.all(np.isfinite(step)):
+                if lam == 0.0 and iteration == 1:
+                    raise DegenerateGeometryError(
+                        f"the points do not determine a {kind} (singular normal matrix); "
+                        "probe more points spread over the feature"
+                    )
+                lam = 1e-3 if lam == 0.0 else lam * 10.0
+                if lam > 1e10:
+                    raise NotConvergedError(
+                        f"{kind} fit found no descent step; check the points belong to one {kind}"
+                    )
+                continue
+            size = float(np.max(np.abs(W @ step)))
+            trial = apply(state, step)
+            r2, J2 = fun(trial)
+            cost2 = float(r2 @ r2)
+            if cost2 <= cost:
+                break
+            if size < tolerance.FIT_STAGNATION_STEP:
+                return state, r, J, iteration
+            lam = 1e-3 if lam == 0.0 else lam * 10.0
+            if lam > 1e10:
+                raise NotConvergedError(
+                    f"{kind} fit found no descent step; check the points belong to one {kind}"
+                )
+        decrease = cost - cost2
+        state, r, J, cost = trial, r2, J2, cost2
+        if size < tolerance.FIT_STEP or (
+            size < tolerance.FIT_STAGNATION_STEP and decrease <= 1e-12 * cost
+        ):
+            return state, r, J, iteration
+        lam = 0.0 if lam < 1e-6 else lam / 10.0
+    raise NotConvergedError(
+        f"{kind} fit did not converge in {tolerance.FIT_MAX_ITERATIONS} iterations; "
+        f"check the points belong to one {kind} and are not far off it"
+    )
+
+
+def _check_determined(H: Array, weights: Array, kind: str) -> None:
+    Hs = np.diag(1.0 / weights) @ H @ np.diag(1.0 / weights)
+    ev = np.linalg.eigvalsh(Hs)
+    if ev[0] <= (tolerance.FIT_DEGENERATE_RATIO**2) * ev[-1]:
+        raise DegenerateGeometryError(
+            f"the points do not determine the {kind}'s parameters (normal matrix singular); "
+            "probe more points spread over a larger part of the feature"
+        )
+
+
+# --------------------------------------------------------------------------- plane, line, point
+
+
+def fit_plane(
+    points: ArrayLike,
+    *,
+    outside_point: ArrayLike | None = None,
+    last_point_is_outside: bool = False,
+    probe_radius: float = 0.0,
+) -> FitResult:
+    """Orthogonal least-squares plane through points (document 001, section 3).
+
+    Parameters
+    ----------
+    points : array_like, shape (N, 3)
+        Probe-centre positions, metres, N >= 3 (N >= 4 with ``last_point_is_outside``).
+    outside_point : array_like, shape (3,), optional
+        A point on the probe's side (outside the material); the normal points toward it.
+    last_point_is_outside : bool
+        The calibration report's convention: the last point lies above the plane,
+        outside the material; it orients the normal and is not fitted.
+    probe_radius : float
+        Radius of a spherical stylus (m); the plane is moved by it toward the material
+        (against the normal). Needs an orientation.
+
+    Returns
+    -------
+    FitResult
+        Plane ``n·x + c = 0``; residuals signed along n. Without orientation the sign
+        of n is deterministic (its largest component positive) but has no meaning.
+
+    Raises
+    ------
+    UnderdeterminedError
+        Fewer than 3 fitted points.
+    DegenerateGeometryError
+        Coincident or collinear points; an orientation point on the plane.
+    InvalidGeometryError
+        NaN/infinite input, both orientations given, compensation without orientation.
+
+    Examples
+    --------
+    >>> fit_plane([[0, 0, 0], [1, 0, 0], [2, 0, 0]])
+    Traceback (most recent call last):
+    ...
+    rworld.errors.DegenerateGeometryError: 3 collinear points cannot define a plane ...
+    """
+    P = _points(points, "plane") if not last_point_is_outside else _points(points, "point")
+    orientation: Array | None = None
+    if last_point_is_outside:
+        if outside_point is not None:
+            raise InvalidGeometryError(
+                "give either outside_point or last_point_is_outside, not both"
+            )
+        orientation = P[-1]
+        P = P[:-1]
+        if len(P) < MIN_POINTS["plane"]:
+            raise UnderdeterminedError(
+                f"a plane needs at least 3 fitted points plus the orientation point, got "
+                f"{len(P)} + 1; probe more points"
+            )
+    elif outside_point is not None:
+        orientation = finite_array(outside_point, (3,), "outside_point")
+    rp = _check_probe(probe_radius, "outside")
+    c = _centre(P, "plane", exact_q=False)
+    _check_not_collinear(c, "plane")
+    n = c.eigenvectors[:, 0].copy()
+    if orientation is not None:
+        side = float(n @ (orientation - c.centroid))
+        if abs(side) <= tolerance.ORIENTATION_DISTANCE * max(1.0, c.scale):
+            raise DegenerateGeometryError(
+                "the orientation point lies on the fitted plane and cannot say which side is "
+                "outside; give a point clearly above the surface"
+            )
+        if side < 0.0:
+            n = -n
+    else:
+        if rp > 0.0:
+            raise InvalidGeometryError(
+                "probe-radius compensation of a plane needs to know the probe's side; give "
+                "outside_point or last_point_is_outside"
+            )
+        if n[int(np.argmax(np.abs(n)))] < 0.0:
+            n = -n
+    residuals = c.Q @ n
+    residuals -= float(c.offset @ n)
+    offset = -float(n @ c.centroid)
+    # Minimal parametrisation: (shift along n at the centroid, tilt toward u, tilt toward v).
+    u, v = c.eigenvectors[:, 2], c.eigenvectors[:, 1]
+    N = len(P)
+    H = np.diag([float(N), c.eigenvalues[2], c.eigenvalues[1]])
+    G = np.zeros((4, 3))
+    G[:3, 1] = u
+    G[:3, 2] = v
+    G[3] = [-1.0, -float(u @ c.centroid), -float(v @ c.centroid)]
+    cov = _covariance(H, float(residuals @ residuals), N - 3, G)
+    return _result("plane", Plane(n, offset + rp), residuals, cov)
+
+
+def fit_line(points: ArrayLike) -> FitResult:
+    """Orthogonal least-squares line: the centroid and the scatter's largest eigenvector.
+
+    Parameters
+    ----------
+    points : array_like, shape (N, 3)
+        Metres, N >= 2. The direction runs from the first point toward the last.
+
+    Returns
+    -------
+    FitResult
+        Line with ``point`` the centroid; residuals the unsigned distances.
+
+    Raises
+    ------
+    UnderdeterminedError
+        Fewer than 2 points.
+    DegenerateGeometryError
+        Coincident points, or first and last points at the same place along the line.
+    """
+    P = _points(points, "line")
+    c = _centre(P, "line")
+    d = c.eigenvectors[:, 2].copy()
+    along = float(d @ (P[-1] - P[0]))
+    if abs(along) <= tolerance.ORIENTATION_DISTANCE * max(1.0, c.scale):
+        raise DegenerateGeometryError(
+            "the first and last points are at the same place along the line, so they cannot "
+            "orient it; probe the first and the last point at the two ends"
+        )
+    if along < 0.0:
+        d = -d
+    u, v = c.eigenvectors[:, 1], c.eigenvectors[:, 0]
+    t = c.Q @ d
+    perp = c.Q - np.outer(t, d)
+    residuals = np.linalg.norm(perp, axis=1)
+    N = len(P)
+    stt = float(t @ t)
+    # Parameters (shift u, shift v, tilt u, tilt v); Σt = 0 (centred) makes H diagonal.
+    H = np.diag([float(N), float(N), stt, stt])
+    G = np.zeros((6, 4))
+    G[:3, 0], G[:3, 1], G[3:, 2], G[3:, 3] = u, v, u, v
+    cov = _covariance(H, float(residuals @ residuals), 2 * N - 4, G)
+    return _result("line", Line(c.centroid, d), residuals, cov)
+
+
+def fit_point(points: ArrayLike) -> FitResult:
+    """A point feature from repeated probes: their mean.
+
+    Returns
+    -------
+    FitResult
+        Residuals are the distances of the probes to the mean; the covariance is that
+        of the mean (sample covariance / N), None for a single probe.
+    """
+    P = _points(points, "point")
+    center = P.mean(axis=0)
+    Q = P - center
+    residuals = np.linalg.norm(Q, axis=1)
+    N = len(P)
+    cov = (Q.T @ Q) / (N - 1) / N if N > 1 else None
+    return _result("point", Point(center), residuals, cov)
+
+
+# --------------------------------------------------------------------------- sphere
+
+
+def _sphere_fun(Q: Array) -> Callable[[tuple[Array, float]], tuple[Array, Array]]:
+    def fun(state: tuple[Array, float]) -> tuple[Array, Array]:
+        center, radius = state
+        D = Q - center
+        dist = np.sqrt(np.einsum("ij,ij->i", D, D))
+        J = np.empty((len(Q), 4))
+        J[:, :3] = -D / dist[:, None]
+        J[:, 3] = -1.0
+        return dist - radius, J
+
+    return fun
+
+
+def _sphere_apply(state: tuple[Array, float], step: Array) -> tuple[Array, float]:
+    return state[0] + step[:3], state[1] + float(step[3])
+
+
+def _algebraic_sphere(Q: Array) -> tuple[Array, float]:
+    """Linear (Kåsa) start: |q|² = 2 q·c + k, r² = k + |c|²; biased on caps."""
+    A = np.empty((len(Q), 4))
+    A[:, :3] = 2.0 * Q
+    A[:, 3] = 1.0
+    b = np.einsum("ij,ij->i", Q, Q)
+    x = np.linalg.lstsq(A, b, rcond=None)[0]
+    r2 = x[3] + x[:3] @ x[:3]
+    center = x[:3]
+    radius = float(np.sqrt(r2)) if r2 > 0 else float(np.mean(np.linalg.norm(Q - center, axis=1)))
+    return center, radius
+
+
+def fit_sphere(
+    points: ArrayLike, *, probe_radius: float = 0.0, material: str = "outside"
+) -> FitResult:
+    """Orthogonal least-squares sphere (Gauss–Newton/LM on |p − c| − r from a Kåsa start).
+
+    Parameters
+    ----------
+    points : array_like, shape (N, 3)
+        Probe-centre positions, metres, N >= 4, not coplanar.
+    probe_radius : float
+        Stylus radius (m); the radius shrinks by it for ``material='outside'`` (a ball
+        probed from outside) and grows for ``'inside'`` (a spherical socket).
+
+    Raises
+    ------
+    UnderdeterminedError, DegenerateGeometryError, NotConvergedError, InvalidGeometryError
+    """
+    P = _points(points, "sphere")
+    rp = _check_probe(probe_radius, material)
+    c = _centre(P, "sphere")
+    _check_not_collinear(c, "sphere")
+    _check_not_coplanar(c, "sphere")
+    start = _algebraic_sphere(c.Q)
+    weights = np.full(4, 1.0 / c.scale)
+    (center, radius), r, J, it = _gauss_newton(
+        _sphere_fun(c.Q), _sphere_apply, start, weights, "sphere"
+    )
+    H = J.T @ J
+    _check_determined(H, weights, "sphere")
+    cov = _covariance(H, float(r @ r), len(P) - 4, np.eye(4), weights)
+    surface = _compensated_radius(radius, rp, material, "sphere")
+    return _result("sphere", Sphere(c.centroid + center, surface), r, cov, it)
+
+
+# --------------------------------------------------------------------------- circle
+
+
+def _kasa_2d(x: Array, y: Array) -> tuple[float, float, float]:
+    A = np.column_stack([2.0 * x, 2.0 * y, np.ones_like(x)])
+    sol = np.linalg.lstsq(A, x * x + y * y, rcond=None)[0]
+    a, b, k = (float(s) for s in sol)
+    r2 = k + a * a + b * b
+    radius = np.sqrt(r2) if r2 > 0 else float(np.mean(np.hypot(x - a, y - b)))
+    return a, b, float(radius)
+
+
+def _circle_fun(Q: Array) -> Callable[[tuple[Array, Array, float]], tuple[Array, Array]]:
+    n_pts = len(Q)
+
+    def fun(state: tuple[Array, Array, float]) -> tuple[Array, Array]:
+        center, n, radius = state
+        u, v = perpendicular_basis(n)
+        D = Q - center
+        h = D @ n
+        W = D - np.outer(h, n)
+        rho = np.sqrt(np.einsum("ij,ij->i", W, W))
+        E = W / rho[:, None]
+        du, dv = D @ u, D @ v
+        r = np.concatenate([h, rho - radius])
+        J = np.zeros((2 * n_pts, 6))
+        # h = n·(q − c): d/dc = −n, d/dtilt_u = (q − c)·u, d/dtilt_v = (q − c)·v
+        J[:n_pts, :3] = -n
+        J[:n_pts, 3] = du
+        J[:n_pts, 4] = dv
+        # ρ = |(q − c) − h n|: d/dc = −e, d/dtilt = −h (q − c)·u / ρ, d/dr: −1
+        J[n_pts:, :3] = -E
+        J[n_pts:, 3] = -h * du / rho
+        J[n_pts:, 4] = -h * dv / rho
+        J[n_pts:, 5] = -1.0
+        return r, J
+
+    return fun
+
+
+def _circle_apply(state: tuple[Array, Array, float], step: Array) -> tuple[Array, Array, float]:
+    center, n, radius = state
+    u, v = perpendicular_basis(n)
+    n2 = n + step[3] * u + step[4] * v
+    return center + step[:3], n2 / np.linalg.norm(n2), radius + float(step[5])
+
+
+def fit_circle(
+    points: ArrayLike, *, probe_radius: float = 0.0, material: str = "outside"
+) -> FitResult:
+    """Orthogonal least-squares circle in space.
+
+    Minimises Σ dᵢ² with dᵢ² = hᵢ² + (ρᵢ − r)², hᵢ the height of point i above the
+    circle's plane and ρᵢ its distance from the centre within that plane: the true
+    distance in space to the circle. Start: the least-squares plane, then a 2D Kåsa
+    circle in it; then Gauss–Newton/LM over (centre, normal, radius).
+
+    Parameters
+    ----------
+    points : array_like, shape (N, 3)
+        Probe-centre positions, metres, N >= 3, not collinear.
+    probe_radius : float
+        Stylus radius (m), applied in the circle's plane: the radius shrinks for
+        ``material='outside'`` (a boss) and grows for ``'inside'`` (a bore).
+
+    Returns
+    -------
+    FitResult
+        Circle; residuals the unsigned distances in space. The normal's sign follows
+        the right-hand rule of the point order (counter-clockwise seen from +normal)
+        when the points run around the arc in order, otherwise the PCA sign.
+
+    Raises
+    ------
+    UnderdeterminedError, DegenerateGeometryError, NotConvergedError, InvalidGeometryError
+    """
+    P = _points(points, "circle")
+    rp = _check_probe(probe_radius, material)
+    c = _centre(P, "circle")
+    _check_not_collinear(c, "circle")
+    n0 = c.eigenvectors[:, 0].copy()
+    # Orient by the sense of travel of the points (mean of consecutive cross products).
+    turn = np.cross(c.Q[:-1], c.Q[1:]).sum(axis=0)
+    if float(turn @ n0) < 0.0:
+        n0 = -n0
+    u0, v0 = perpendicular_basis(n0)
+    a, b, radius0 = _kasa_2d(c.Q @ u0, c.Q @ v0)
+    start = (a * u0 + b * v0, n0, radius0)
+    weights = np.array([1.0 / c.scale] * 3 + [1.0, 1.0, 1.0 / c.scale])
+    (center, n, radius), r, J, it = _gauss_newton(
+        _circle_fun(c.Q), _circle_apply, start, weights, "circle"
+    )
+    H = J.T @ J
+    _check_determined(H, weights, "circle")
+    N = len(P)
+    residuals = np.hypot(r[:N], r[N:])
+    u, v = perpendicular_basis(n)
+    G = np.zeros((7, 6))
+    G[:3, :3] = np.eye(3)
+    G[3:6, 3], G[3:6, 4] = u, v
+    G[6, 5] = 1.0
+    cov = _covariance(H, float(r @ r), N - 6, G, weights)
+    surface = _compensated_radius(radius, rp, material, "circle")
+    return _result("circle", Circle(c.centroid + center, n, surface), residuals, cov, it)
+
+
+# --------------------------------------------------------------------------- cylinder
+
+
+def _cylinder_fun(Q: Array) -> Callable[[tuple[Array, Array, float]], tuple[Array, Array]]:
+    def fun(state: tuple[Array, Array, float]) -> tuple[Array, Array]:
+        x0, a, radius = state
+        u, v = perpendicular_basis(a)
+        D = Q - x0
+        qu, qv, qa = D @ u, D @ v, D @ a
+        rho = np.hypot(qu, qv)
+        J = np.empty((len(Q), 5))
+        J[:, 0] = -qu / rho
+        J[:, 1] = -qv / rho
+        J[:, 2] = qa * J[:, 0]
+        J[:, 3] = qa * J[:, 1]
+        J[:, 4] = -1.0
+        return rho - radius, J
+
+    return fun
+
+
+def _cylinder_apply(state: tuple[Array, Array, float], step: Array) -> tuple[Array, Array, float]:
+    x0, a, radius = state
+    u, v = perpendicular_basis(a)
+    a2 = a + step[2] * u + step[3] * v
+    a2 /= np.linalg.norm(a2)
+    x1 = x0 + step[0] * u + step[1] * v
+    x1 = x1 - (x1 @ a2) * a2  # keep the axis point nearest the centroid (the origin)
+    return x1, a2, radius + float(step[4])
+
+
+def fit_cylinder(
+    points: ArrayLike, *, probe_radius: float = 0.0, material: str = "outside"
+) -> FitResult:
+    """Orthogonal least-squares cylinder: minimises Σ (distance to axis − r)².
+
+    Start: each eigenvector of the scatter matrix in turn as the axis direction, with
+    a 2D Kåsa circle of the points projected along it; each start is refined by
+    Gauss–Newton/LM over (axis shift 2, axis tilt 2, radius) and the converged fit
+    with the smallest sum of squares is returned. This finds the axis of long
+    cylinders (largest eigenvector), short rings (smallest) and partial arcs.
+
+    Parameters
+    ----------
+    points : array_like, shape (N, 3)
+        Probe-centre positions, metres, N >= 5.
+    probe_radius : float
+        Stylus radius (m): the radius shrinks for ``material='outside'`` (a shaft),
+        grows for ``'inside'`` (a bore).
+
+    Returns
+    -------
+    FitResult
+        Cylinder with ``point`` the axis point nearest the centroid; ``direction``
+        oriented from the first point toward the last along the axis (the PCA sign
+        when they are level); residuals distance to axis − r (positive outside).
+
+    Raises
+    ------
+    UnderdeterminedError, DegenerateGeometryError, NotConvergedError, InvalidGeometryError
+    """
+    P = _points(points, "cylinder")
+    rp = _check_probe(probe_radius, material)
+    c = _centre(P, "cylinder")
+    _check_not_collinear(c, "cylinder")
+    weights = np.array([1.0 / c.scale] * 2 + [1.0, 1.0, 1.0 / c.scale])
+    fun = _cylinder_fun(c.Q)
+    best: tuple[float, Any] | None = None
+    errors: list[Exception] = []
+    for k in (2, 0, 1):
+        a0 = c.eigenvectors[:, k].copy()
+        u0, v0 = perpendicular_basis(a0)
+        try:
+            with np.errstate(divide="ignore", invalid="ignore"):
+                xa, xb, radius0 = _kasa_2d(c.Q @ u0, c.Q @ v0)
+            if not np.isfinite(radius0) or radius0 > 1e6 * c.scale:
+                continue
+            start = (xa * u0 + xb * v0, a0, radius0)
+            state, r, J, it = _gauss_newton(fun, _cylinder_apply, start, weights, "cylinder")
+        except (NotConvergedError, DegenerateGeometryError, np.linalg.LinAlgError) as exc:
+            errors.append(exc)
+            continue
+        cost = float(r @ r)
+        if best is None or cost < best[0]:
+            best = (cost, (state, r, J, it))
+    if best is None:
+        if errors and isinstance(errors[0], NotConvergedError):
+            raise errors[0]
+        raise DegenerateGeometryError(
+            "the points do not determine a cylinder; probe more points around and along it"
+        )
+    (x0, a, radius), r, J, it = best[1]
+    H = J.T @ J
+    _check_determined(H, weights, "cylinder")
+    # G maps the minimal parameters (in the basis the Jacobian was built in) to the
+    # canonical (point, direction, radius); a flip of the direction flips its rows.
+    u, v = perpendicular_basis(a)
+    G = np.zeros((7, 5))
+    G[:3, 0], G[:3, 1] = u, v
+    G[:3, 2] = -(x0 @ u) * a
+    G[:3, 3] = -(x0 @ v) * a
+    G[3:6, 2], G[3:6, 3] = u, v
+    G[6, 4] = 1.0
+    if float(a @ (P[-1] - P[0])) < 0.0:
+        a = -a
+        G[3:6] *= -1.0
+    cov = _covariance(H, float(r @ r), len(P) - 5, G, weights)
+    surface = _compensated_radius(radius, rp, material, "cylinder")
+    return _result("cylinder", Cylinder(c.centroid + x0, a, surface), r, cov, it)
+
+
+# --------------------------------------------------------------------------- dispatch
+
+
+def fit_feature(
+    kind: str,
+    points: ArrayLike,
+    probe_radius: float = 0.0,
+    material: str = "outside",
+    outside_point: ArrayLike | None = None,
+    last_point_is_outside: bool = False,
+) -> FitResult:
+    """Fit one feature of ``kind`` to probed points: what ``POST /geometry/fit`` calls.
+
+    Parameters
+    ----------
+    kind : {'plane', 'line', 'circle', 'sphere', 'cylinder', 'point'}
+    points : array_like, shape (N, 3)
+        Probe-centre positions, metres.
+    probe_radius : float
+        Spherical stylus radius (m), >= 0. Refused (> 0) for a line and a point,
+        which have no surface side.
+    material : {'outside', 'inside'}
+        Side of the material for circles, spheres and cylinders.
+    outside_point, last_point_is_outside
+        Orientation of a plane (see :func:`fit_plane`); refused for other kinds.
+
+    Raises
+    ------
+    InvalidGeometryError
+        Unknown kind, NaN/infinite input, options that do not apply to the kind.
+    UnderdeterminedError, DegenerateGeometryError, NotConvergedError
+        As the individual fits.
+    """
+    if kind not in KINDS:
+        raise InvalidGeometryError(f"unknown feature kind {kind!r}; use one of {list(KINDS)}")
+    rp = _check_probe(probe_radius, material)
+    if kind != "plane" and (outside_point is not None or last_point_is_outside):
+        raise InvalidGeometryError(
+            f"outside_point and last_point_is_outside orient planes only, not a {kind}"
+        )
+    if kind == "plane":
+        return fit_plane(
+            points,
+            outside_point=outside_point,
+            last_point_is_outside=last_point_is_outside,
+            probe_radius=rp,
+        )
+    if kind in ("line", "point"):
+        if rp > 0.0:
+            raise InvalidGeometryError(
+                f"probe-radius compensation is not defined for a {kind} (it has no surface "
+                "side); give probe_radius 0, or fit the surfaces it lies on"
+            )
+        return fit_line(points) if kind == "line" else fit_point(points)
+    fit = {"circle": fit_circle, "sphere": fit_sphere, "cylinder": fit_cylinder}[kind]
+    return fit(points, probe_radius=rp, material=material)
