@@ -1,0 +1,648 @@
+"""Frames from features: ``T_world_object`` from nominal and measured features.
+
+Document 001, section 4. Each pair holds one feature's nominal equation in the
+object frame and its measured equation in the world frame (planes, lines, points).
+
+- **C2, with orientation** (``oriented=True``), ``method='orthogonal'``: the rotation
+  from the direction correspondences (plane normals, line directions, and the
+  centred point positions) by the SVD of M = Σ qᵢ aᵢ'ᵀ in the Kabsch/Umeyama form,
+  with the reflection case handled (R = U diag(1, 1, det UVᵀ) Vᵀ); this is the
+  solution 4.1.3.1 derives with Lagrange multipliers. The translation then solves the
+  stacked linear equations (plane offsets, line perpendicular offsets, point
+  positions) by SVD least squares (``numpy.linalg.lstsq``), never the normal equations
+  (4.1.3.2). Two lines are handled directly (two directions give R; their four
+  perpendicular equations give t), which is what the three planes of 4.1.4 encode.
+- **C1, without orientation** (``oriented=False``): intersection points are formed
+  from the features (4.2: given points; closest points of two lines — both ends of
+  the common perpendicular when the nominal lines are skew, the midpoint when they
+  intersect; line–plane points; three-plane points), then a point registration.
+  Which intersections are formed is decided on the nominal geometry, so nominal and
+  measured points correspond one to one.
+- ``method='unconstrained'``: the linear least-squares T of 4.1.3.3 without the
+  orthogonality constraint, kept for comparison: plane rows ``[n c]·T = [n' c']``,
+  point rows ``T·[p', 1] = p``; lines enter as planes containing them (4.1.4/4.1.5).
+  The 12 entries of T's upper 3×4 block are solved by SVD least squares; the last
+  row is fixed to (0, 0, 0, 1).
+
+Degenerate or insufficient information is decided from singular values against
+``tolerance.DEGENERATE_RATIO`` and refused with a :class:`DegenerateGeometryError`
+(or :class:`UnderdeterminedError`) that says what is missing.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+from itertools import combinations
+
+import numpy as np
+from numpy.typing import NDArray
+
+from rworld.errors import DegenerateGeometryError, InvalidGeometryError, UnderdeterminedError
+from rworld.geometry import tolerance
+from rworld.geometry.features import Feature, Line, Plane, Point
+from rworld.geometry.fitting import perpendicular_basis
+from rworld.geometry.intersect import (
+    line_line_closest_points,
+    line_plane_intersection,
+    three_planes_intersection,
+)
+from rworld.geometry.transforms import orthonormality_error
+
+Array = NDArray[np.float64]
+
+METHODS = ("orthogonal", "unconstrained")
+
+#: Parametrisation of :attr:`Registration.covariance` for the orthogonal method.
+POSE_COVARIANCE_PARAMETERS = ("rot_x", "rot_y", "rot_z", "t_x", "t_y", "t_z")
+
+
+@dataclass(frozen=True, eq=False)
+class Registration:
+    """A frame from features.
+
+    Attributes
+    ----------
+    pose : ndarray, shape (4, 4)
+        ``T_world_object``. For ``method='unconstrained'`` the rotation block is the
+        raw linear solution, not exactly orthonormal (see ``orthogonality_error``);
+        derive a quaternion from ``nearest_rotation(pose[:3, :3])`` if one is needed.
+    rms : float
+        sqrt(mean(residuals²)), metres.
+    residuals : ndarray, shape (K,)
+        Positional misfit after registration, metres, one per entry of
+        ``residual_labels``: with orientation one per pair (plane: signed offset
+        difference c(T·nominal) − c(measured); line: distance of the transformed
+        nominal line point to the measured line; point: distance); without
+        orientation one per intersection point (distance). For ``unconstrained`` the
+        norm of each pair's equation residual (plane rows mix unit normals and
+        metres).
+    angular_residuals : tuple of (float or None)
+        With orientation, per pair: the angle (rad) between the transformed nominal
+        direction and the measured one; None for point pairs and without orientation.
+    residual_labels : tuple of str
+    orthogonality_error : float
+        max |RᵀR − I| of the returned rotation block.
+    covariance : ndarray or None
+        Orthogonal method: 6×6 covariance of the pose in the parametrisation
+        ``POSE_COVARIANCE_PARAMETERS``: R ← exp([δθ]×) R (a small rotation vector δθ
+        in radians, expressed in the world frame) and t ← t + δt (metres), estimated
+        as σ̂² (JᵀJ)⁻¹ from all residual rows (direction rows are dimensionless, the
+        rest metres; one common σ̂² = SSR/(rows − 6)). Unconstrained: 12×12 covariance
+        of the entries of T[:3, :] row-major. None without redundancy.
+    method, oriented, n_pairs, n_points
+        What was asked; ``n_points`` is the number of intersection points for C1.
+    """
+
+    pose: Array
+    rms: float
+    residuals: Array
+    angular_residuals: tuple[float | None, ...]
+    residual_labels: tuple[str, ...]
+    orthogonality_error: float
+    covariance: Array | None
+    method: str
+    oriented: bool
+    n_pairs: int
+    n_points: int = 0
+
+
+# --------------------------------------------------------------------------- helpers
+
+
+def _skew(v: Array) -> Array:
+    return np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]])
+
+
+def _angle(a: Array, b: Array) -> float:
+    return float(np.arctan2(np.linalg.norm(np.cross(a, b)), a @ b))
+
+
+def kabsch(A: Array, Q: Array, weights: Array | None = None) -> tuple[Array, Array]:
+    """The rotation R minimising Σ wᵢ |R aᵢ − qᵢ|² (Kabsch/Umeyama, reflection handled).
+
+    Parameters
+    ----------
+    A, Q : ndarray, shape (N, 3)
+        Nominal vectors aᵢ (object frame) and measured ones qᵢ (world frame).
+    weights : ndarray, shape (N,), optional
+
+    Returns
+    -------
+    R : ndarray, shape (3, 3)
+        A proper rotation (det +1).
+    singular_values : ndarray, shape (3,)
+        Of M = Σ wᵢ qᵢ aᵢᵀ, descending; σ₂/σ₁ ≈ 0 means R is not determined.
+    """
+    w = np.ones(len(A)) if weights is None else np.asarray(weights, dtype=float)
+    M = (Q * w[:, None]).T @ A
+    U, S, Vt = np.linalg.svd(M)
+    D = np.diag([1.0, 1.0, float(np.sign(np.linalg.det(U @ Vt))) or 1.0])
+    return U @ D @ Vt, S
+
+
+def _pose(R: Array, t: Array) -> Array:
+    T = np.eye(4)
+    T[:3, :3] = R
+    T[:3, 3] = t
+    return T
+
+
+def _check_pairs(pairs: Sequence[tuple[Feature, Feature]]) -> list[tuple[Feature, Feature]]:
+    out = []
+    for i, pair in enumerate(pairs):
+        try:
+            nominal, measured = pair
+        except (TypeError, ValueError):
+            raise InvalidGeometryError(f"pair {i} must be (nominal, measured) features") from None
+        if not isinstance(nominal, (Plane, Line, Point)) or type(nominal) is not type(measured):
+            raise InvalidGeometryError(
+                f"pair {i}: frames are registered from plane, line or point pairs of one kind, "
+                f"got {getattr(nominal, 'kind', type(nominal).__name__)} / "
+                f"{getattr(measured, 'kind', type(measured).__name__)}"
+            )
+        out.append((nominal, measured))
+    if not out:
+        raise UnderdeterminedError(
+            "no feature pairs given; a frame needs e.g. 3 planes, 2 lines or 3 points"
+        )
+    return out
+
+
+def _counts(pairs: Sequence[tuple[Feature, Feature]]) -> str:
+    kinds = [p[0].kind for p in pairs]
+    return ", ".join(
+        f"{kinds.count(k)} {k}{'s' if kinds.count(k) != 1 else ''}"
+        for k in ("plane", "line", "point")
+        if k in kinds
+    )
+
+
+# --------------------------------------------------------------------------- C2 orthogonal
+
+
+def _rotation_oriented(pairs: list[tuple[Feature, Feature]]) -> Array:
+    A, Q = [], []
+    nominal_points = [p[0].center for p in pairs if isinstance(p[0], Point)]
+    measured_points = [p[1].center for p in pairs if isinstance(p[1], Point)]
+    for nominal, measured in pairs:
+        if isinstance(nominal, Plane):
+            A.append(nominal.normal)
+            Q.append(measured.normal)  # type: ignore[union-attr]
+        elif isinstance(nominal, Line):
+            A.append(nominal.direction)
+            Q.append(measured.direction)  # type: ignore[union-attr]
+    if len(nominal_points) >= 2:
+        Pn = np.array(nominal_points)
+        Pm = np.array(measured_points)
+        A.extend(Pn - Pn.mean(axis=0))
+        Q.extend(Pm - Pm.mean(axis=0))
+    if not A:
+        raise UnderdeterminedError(
+            f"{_counts(pairs)} give no direction to fix the rotation; add planes, lines or "
+            "points (3 non-collinear points, 2 non-parallel lines or 3 planes)"
+        )
+    R, S = kabsch(np.array(A), np.array(Q))
+    if S[1] <= tolerance.DEGENERATE_RATIO * S[0]:
+        raise DegenerateGeometryError(
+            f"the rotation is not determined by {_counts(pairs)}: all their directions are "
+            "parallel (one plane, parallel planes, parallel lines, collinear points); add a "
+            "plane or line in another direction, or a point off the line",
+            missing="rotation about the common direction",
+        )
+    return R
+
+
+def _translation_rows(
+    pairs: list[tuple[Feature, Feature]], R: Array
+) -> tuple[Array, Array, list[int]]:
+    rows, rhs, owner = [], [], []
+    for i, (nominal, measured) in enumerate(pairs):
+        if isinstance(nominal, Plane):
+            a = R @ nominal.normal
+            rows.append(a)
+            rhs.append(nominal.offset - measured.offset)  # type: ignore[union-attr]
+            owner.append(i)
+        elif isinstance(nominal, Line):
+            u, v = perpendicular_basis(measured.direction)  # type: ignore[union-attr]
+            x = R @ nominal.point
+            for e in (u, v):
+                rows.append(e)
+                rhs.append(float(e @ (measured.point - x)))  # type: ignore[union-attr]
+                owner.append(i)
+        else:
+            x = R @ nominal.center  # type: ignore[union-attr]
+            for k in range(3):
+                rows.append(np.eye(3)[k])
+                rhs.append(float(measured.center[k] - x[k]))  # type: ignore[union-attr]
+                owner.append(i)
+    return np.array(rows), np.array(rhs), owner
+
+
+def _solve_translation(pairs: list[tuple[Feature, Feature]], R: Array) -> Array:
+    A, b, _ = _translation_rows(pairs, R)
+    U, S, Vt = np.linalg.svd(A, full_matrices=False)
+    if len(S) < 3 or S[-1] <= tolerance.DEGENERATE_RATIO * S[0]:
+        free = Vt[-1] if len(S) == 3 else np.cross(Vt[0], Vt[1]) if len(S) == 2 else None
+        where = f" along {np.round(free, 6).tolist()} (world frame)" if free is not None else ""
+        raise DegenerateGeometryError(
+            f"the translation is not determined{where} by {_counts(pairs)} (e.g. 2 planes, "
+            "or a line parallel to the only plane); add a plane whose normal, or a line or "
+            "point, fixes that direction",
+            missing="translation",
+        )
+    return np.linalg.lstsq(A, b, rcond=None)[0]
+
+
+def _pose_covariance(
+    pairs: list[tuple[Feature, Feature]], R: Array, t: Array, point_rows_only: bool = False
+) -> tuple[Array | None, float]:
+    J_rows, r_rows = [], []
+    for nominal, measured in pairs:
+        if isinstance(nominal, (Plane, Line)) and not point_rows_only:
+            a = R @ (nominal.normal if isinstance(nominal, Plane) else nominal.direction)
+            q = measured.normal if isinstance(measured, Plane) else measured.direction  # type: ignore[union-attr]
+            J_rows.extend(np.hstack([-_skew(a), np.zeros((3, 3))]))
+            r_rows.extend(a - q)
+        if isinstance(nominal, Plane):
+            a = R @ nominal.normal
+            J_rows.append(np.concatenate([-np.cross(a, t), -a]))
+            r_rows.append(nominal.offset - a @ t - measured.offset)  # type: ignore[union-attr]
+        elif isinstance(nominal, Line):
+            x = R @ nominal.point
+            for e in perpendicular_basis(measured.direction):  # type: ignore[union-attr]
+                J_rows.append(np.concatenate([np.cross(x, e), e]))
+                r_rows.append(float(e @ (x + t - measured.point)))  # type: ignore[union-attr]
+        else:
+            x = R @ nominal.center  # type: ignore[union-attr]
+            J_rows.extend(np.hstack([-_skew(x), np.eye(3)]))
+            r_rows.extend(x + t - measured.center)  # type: ignore[union-attr]
+    J = np.array(J_rows)
+    r = np.array(r_rows)
+    ssr = float(r @ r)
+    dof = len(r) - 6
+    if dof <= 0:
+        return None, ssr
+    JtJ = J.T @ J
+    if np.linalg.cond(JtJ) > 1.0 / tolerance.DEGENERATE_RATIO**2:
+        return None, ssr
+    cov = (ssr / dof) * np.linalg.inv(JtJ)
+    return 0.5 * (cov + cov.T), ssr
+
+
+def _pair_residuals(
+    pairs: list[tuple[Feature, Feature]], R: Array, t: Array
+) -> tuple[Array, tuple[float | None, ...], tuple[str, ...]]:
+    res, ang, labels = [], [], []
+    for i, (nominal, measured) in enumerate(pairs):
+        labels.append(f"pair {i} ({nominal.kind})")
+        if isinstance(nominal, Plane):
+            a = R @ nominal.normal
+            res.append(nominal.offset - float(a @ t) - measured.offset)  # type: ignore[union-attr]
+            ang.append(_angle(a, measured.normal))  # type: ignore[union-attr]
+        elif isinstance(nominal, Line):
+            res.append(float(measured.distance((R @ nominal.point + t)[None])[0]))  # type: ignore[union-attr]
+            ang.append(_angle(R @ nominal.direction, measured.direction))  # type: ignore[union-attr]
+        else:
+            res.append(float(np.linalg.norm(R @ nominal.center + t - measured.center)))  # type: ignore[union-attr]
+            ang.append(None)
+    return np.array(res), tuple(ang), tuple(labels)
+
+
+def _result(
+    R: Array,
+    t: Array,
+    residuals: Array,
+    angular: tuple[float | None, ...],
+    labels: tuple[str, ...],
+    covariance: Array | None,
+    method: str,
+    oriented: bool,
+    n_pairs: int,
+    n_points: int = 0,
+) -> Registration:
+    return Registration(
+        pose=_pose(R, t),
+        rms=float(np.sqrt(np.mean(residuals**2))) if len(residuals) else 0.0,
+        residuals=residuals,
+        angular_residuals=angular,
+        residual_labels=labels,
+        orthogonality_error=orthonormality_error(R),
+        covariance=covariance,
+        method=method,
+        oriented=oriented,
+        n_pairs=n_pairs,
+        n_points=n_points,
+    )
+
+
+def register_oriented(pairs: Sequence[tuple[Feature, Feature]]) -> Registration:
+    """C2: ``T_world_object`` from oriented planes, lines and points (orthogonal method).
+
+    Parameters
+    ----------
+    pairs : sequence of (nominal, measured)
+        Nominal features in the object frame, measured ones in the world frame, of
+        the same kind (:class:`Plane`, :class:`Line` or :class:`Point`); normals and
+        directions signed consistently (measured with orientation, section 4).
+
+    Raises
+    ------
+    DegenerateGeometryError
+        The directions are all parallel (rotation undetermined) or the offsets leave
+        a direction of translation free.
+    UnderdeterminedError
+        No direction at all (a single point).
+    """
+    pairs = _check_pairs(pairs)
+    R = _rotation_oriented(pairs)
+    t = _solve_translation(pairs, R)
+    residuals, angular, labels = _pair_residuals(pairs, R, t)
+    cov, _ = _pose_covariance(pairs, R, t)
+    return _result(R, t, residuals, angular, labels, cov, "orthogonal", True, len(pairs))
+
+
+# --------------------------------------------------------------------------- C1
+
+
+def intersection_points(
+    pairs: Sequence[tuple[Feature, Feature]],
+) -> tuple[Array, Array, tuple[str, ...]]:
+    """Corresponding nominal and measured points from features without orientation (4.2).
+
+    Formed: each point pair; for each two lines, their closest points (one midpoint
+    when the nominal lines intersect, to ``INTERSECTING_LINES_DISTANCE``, else both
+    ends of the common perpendicular); each line with each plane; each three planes.
+    An intersection is formed only when the nominal features make an angle with
+    sine at least ``tolerance.C1_MIN_SINE`` (for three planes: |det(n1, n2, n3)|).
+
+    Returns
+    -------
+    nominal : ndarray, shape (K, 3)
+        Object frame, metres.
+    measured : ndarray, shape (K, 3)
+        World frame, metres.
+    labels : tuple of str
+        Which features each point came from.
+    """
+    pairs = _check_pairs(pairs)
+    nom: list[Array] = []
+    mea: list[Array] = []
+    labels: list[str] = []
+    planes = [i for i, p in enumerate(pairs) if isinstance(p[0], Plane)]
+    lines = [i for i, p in enumerate(pairs) if isinstance(p[0], Line)]
+    for i, (n, m) in enumerate(pairs):
+        if isinstance(n, Point):
+            nom.append(n.center)
+            mea.append(m.center)  # type: ignore[union-attr]
+            labels.append(f"point {i}")
+    for i, j in combinations(lines, 2):
+        li, lj = pairs[i][0], pairs[j][0]
+        sine = float(np.linalg.norm(np.cross(li.direction, lj.direction)))  # type: ignore[union-attr]
+        if sine < tolerance.C1_MIN_SINE:
+            continue
+        a1, a2 = line_line_closest_points(li, lj)  # type: ignore[arg-type]
+        b1, b2 = line_line_closest_points(pairs[i][1], pairs[j][1])  # type: ignore[arg-type]
+        if float(np.linalg.norm(a1 - a2)) <= tolerance.INTERSECTING_LINES_DISTANCE:
+            nom.append(0.5 * (a1 + a2))
+            mea.append(0.5 * (b1 + b2))
+            labels.append(f"line {i} x line {j}")
+        else:
+            nom.extend([a1, a2])
+            mea.extend([b1, b2])
+            labels.extend([f"line {i} nearest line {j}", f"line {j} nearest line {i}"])
+    for i in lines:
+        for j in planes:
+            li, pj = pairs[i][0], pairs[j][0]
+            if abs(float(li.direction @ pj.normal)) < tolerance.C1_MIN_SINE:  # type: ignore[union-attr]
+                continue
+            nom.append(line_plane_intersection(li, pj))  # type: ignore[arg-type]
+            mea.append(line_plane_intersection(pairs[i][1], pairs[j][1]))  # type: ignore[arg-type]
+            labels.append(f"line {i} x plane {j}")
+    for i, j, k in combinations(planes, 3):
+        N = np.vstack([pairs[x][0].normal for x in (i, j, k)])  # type: ignore[union-attr]
+        if abs(float(np.linalg.det(N))) < tolerance.C1_MIN_SINE:
+            continue
+        nom.append(three_planes_intersection(*(pairs[x][0] for x in (i, j, k))))  # type: ignore[arg-type]
+        mea.append(three_planes_intersection(*(pairs[x][1] for x in (i, j, k))))  # type: ignore[arg-type]
+        labels.append(f"planes {i}, {j}, {k}")
+    return np.array(nom).reshape(-1, 3), np.array(mea).reshape(-1, 3), tuple(labels)
+
+
+def register_points(nominal: Array, measured: Array) -> tuple[Array, Array]:
+    """Rigid (R, t) minimising Σ |R pᵢ' + t − pᵢ|² (Kabsch on centred points).
+
+    Raises
+    ------
+    UnderdeterminedError
+        Fewer than 3 points.
+    DegenerateGeometryError
+        Collinear (or coincident) points.
+    """
+    nominal = np.asarray(nominal, dtype=float)
+    measured = np.asarray(measured, dtype=float)
+    if len(nominal) < 3:
+        raise UnderdeterminedError(
+            f"only {len(nominal)} point(s); a frame from points needs at least 3 non-collinear"
+        )
+    cn, cm = nominal.mean(axis=0), measured.mean(axis=0)
+    R, S = kabsch(nominal - cn, measured - cm)
+    if S[1] <= tolerance.DEGENERATE_RATIO * S[0]:
+        raise DegenerateGeometryError(
+            f"the {len(nominal)} points are collinear, so the rotation about their line is "
+            "not determined; add a point off the line"
+        )
+    return R, cm - R @ cn
+
+
+def register_unoriented(pairs: Sequence[tuple[Feature, Feature]]) -> Registration:
+    """C1: ``T_world_object`` without orientation, via intersection points (4.2).
+
+    Raises
+    ------
+    UnderdeterminedError
+        Fewer than 3 intersection points can be formed.
+    DegenerateGeometryError
+        The intersection points are collinear.
+    """
+    pairs = _check_pairs(pairs)
+    Pn, Pm, labels = intersection_points(pairs)
+    if len(Pn) < 3:
+        raise UnderdeterminedError(
+            f"{_counts(pairs)} yield only {len(Pn)} intersection point(s); without "
+            "orientation a frame needs 3 non-collinear ones: e.g. 4 planes in general "
+            "position, 2 skew lines and a third line, or 3 points",
+            missing="intersection points",
+        )
+    R, t = register_points(Pn, Pm)
+    residuals = np.linalg.norm(Pn @ R.T + t - Pm, axis=1)
+    point_pairs = [(Point(a), Point(b)) for a, b in zip(Pn, Pm, strict=True)]
+    cov, _ = _pose_covariance(point_pairs, R, t)  # type: ignore[arg-type]
+    return _result(
+        R,
+        t,
+        residuals,
+        (None,) * len(labels),
+        labels,
+        cov,
+        "orthogonal",
+        False,
+        len(pairs),
+        len(Pn),
+    )
+
+
+# --------------------------------------------------------------------------- unconstrained
+
+
+def _planes_from_lines(
+    pairs: list[tuple[Feature, Feature]],
+) -> list[tuple[Plane, Plane, str]]:
+    """Planes containing each line (4.1.4/4.1.5), rigidly consistent nominal/measured.
+
+    For a line with direction d and each other line or plane with direction e not
+    parallel to it: the plane through the line with normal m1 = d × e / |d × e|, and
+    the one with normal d × m1 (both contain the line).
+    """
+    out = []
+    for i, (nl, ml) in enumerate(pairs):
+        if not isinstance(nl, Line):
+            continue
+        for j, (no, mo) in enumerate(pairs):
+            if j == i or isinstance(no, Point):
+                continue
+            en = no.normal if isinstance(no, Plane) else no.direction  # type: ignore[union-attr]
+            em = mo.normal if isinstance(mo, Plane) else mo.direction  # type: ignore[union-attr]
+            cn = np.cross(nl.direction, en)
+            if float(np.linalg.norm(cn)) < tolerance.C1_MIN_SINE:
+                continue
+            cm = np.cross(ml.direction, em)  # type: ignore[union-attr]
+            for fn, fm, tag in (
+                (cn, cm, "parallel"),
+                (np.cross(nl.direction, cn), np.cross(ml.direction, cm), "normal"),  # type: ignore[union-attr]
+            ):
+                out.append(
+                    (
+                        Plane.from_point_normal(nl.point, fn),
+                        Plane.from_point_normal(ml.point, fm),  # type: ignore[union-attr]
+                        f"line {i} plane {tag} to {j}",
+                    )
+                )
+    return out
+
+
+def register_unconstrained(
+    pairs: Sequence[tuple[Feature, Feature]], oriented: bool = True
+) -> Registration:
+    """The linear least-squares T of 4.1.3.3, without the orthogonality constraint.
+
+    Unknowns: the 12 entries of T[:3, :]. A plane pair gives the 4 equations
+    ``[n c]_world · T = [n' c']_object`` (Appendix 1), a point pair the 3 equations
+    ``T · [p', 1] = p``; lines enter as planes containing them. Without orientation
+    the intersection points of :func:`intersection_points` are used. Solved by SVD
+    least squares.
+
+    Raises
+    ------
+    UnderdeterminedError
+        The equations do not fix all 12 entries (fewer than 4 planes in general
+        position, or fewer than 4 non-coplanar points): use ``method='orthogonal'``.
+    """
+    pairs = _check_pairs(pairs)
+    groups: list[tuple[str, Feature, Feature]] = []
+    if oriented:
+        groups += [
+            (f"pair {i} ({n.kind})", n, m)
+            for i, (n, m) in enumerate(pairs)
+            if not isinstance(n, Line)
+        ]
+        groups += [(lab, n, m) for n, m, lab in _planes_from_lines(pairs)]
+    else:
+        Pn, Pm, labels = intersection_points(pairs)
+        groups += [(lab, Point(a), Point(b)) for lab, a, b in zip(labels, Pn, Pm, strict=True)]
+    rows, rhs, owner = [], [], []
+    for g, (_, n, m) in enumerate(groups):
+        if isinstance(n, Plane):
+            q = np.append(m.normal, m.offset)  # type: ignore[union-attr]
+            a = np.append(n.normal, n.offset)
+            for k in range(4):  # column k of T: Σ_j q_j T[j, k] = a_k (T[3] = 0 0 0 1)
+                row = np.zeros(12)
+                row[k::4][:3] = q[:3]
+                rows.append(row)
+                rhs.append(a[k] - (q[3] if k == 3 else 0.0))
+                owner.append(g)
+        else:
+            ph = np.append(n.center, 1.0)  # type: ignore[union-attr]
+            for j in range(3):
+                row = np.zeros(12)
+                row[4 * j : 4 * j + 4] = ph
+                rows.append(row)
+                rhs.append(float(m.center[j]))  # type: ignore[union-attr]
+                owner.append(g)
+    if not rows:
+        raise UnderdeterminedError(f"{_counts(pairs)} give no equations for T")
+    A, b = np.array(rows), np.array(rhs)
+    S = np.linalg.svd(A, compute_uv=False)
+    if len(S) < 12 or S[-1] <= tolerance.DEGENERATE_RATIO * S[0]:
+        raise UnderdeterminedError(
+            f"the unconstrained method cannot fix the 12 entries of T from {_counts(pairs)} "
+            f"(rank {int(np.sum(S > tolerance.DEGENERATE_RATIO * S[0]))} of 12): it needs at "
+            "least 4 planes in general position or 4 non-coplanar points; use method "
+            "'orthogonal'",
+            missing="equations for T",
+        )
+    x = np.linalg.lstsq(A, b, rcond=None)[0]
+    T = np.eye(4)
+    T[:3, :] = x.reshape(3, 4)
+    e = A @ x - b
+    owner_arr = np.array(owner)
+    residuals = np.array([float(np.linalg.norm(e[owner_arr == g])) for g in range(len(groups))])
+    dof = len(b) - 12
+    cov = None
+    if dof > 0:
+        cov = (float(e @ e) / dof) * np.linalg.inv(A.T @ A)
+        cov = 0.5 * (cov + cov.T)
+    return Registration(
+        pose=T,
+        rms=float(np.sqrt(np.mean(residuals**2))),
+        residuals=residuals,
+        angular_residuals=(None,) * len(groups),
+        residual_labels=tuple(g[0] for g in groups),
+        orthogonality_error=orthonormality_error(T[:3, :3]),
+        covariance=cov,
+        method="unconstrained",
+        oriented=oriented,
+        n_pairs=len(pairs),
+        n_points=0 if oriented else len(groups),
+    )
+
+
+def register_features(
+    pairs: Sequence[tuple[Feature, Feature]],
+    oriented: bool = True,
+    method: str = "orthogonal",
+) -> Registration:
+    """``T_world_object`` from (nominal, measured) feature pairs: what ``POST /geometry/register`` calls.
+
+    Parameters
+    ----------
+    pairs : sequence of (nominal, measured)
+        :class:`Plane`, :class:`Line` or :class:`Point` pairs; nominal in the object
+        frame, measured in the world frame (metres).
+    oriented : bool
+        True for condition type C2 (signed normals/directions used), False for C1
+        (intersection points).
+    method : {'orthogonal', 'unconstrained'}
+
+    Raises
+    ------
+    InvalidGeometryError
+        Unknown method, pairs of different or unsupported kinds.
+    DegenerateGeometryError, UnderdeterminedError
+        Too little or degenerate information, with what is missing.
+    """
+    if method not in METHODS:
+        raise InvalidGeometryError(f"method must be one of {list(METHODS)}, got {method!r}")
+    if method == "unconstrained":
+        return register_unconstrained(pairs, oriented)
+    return register_oriented(pairs) if oriented else register_unoriented(pairs)
