@@ -241,7 +241,7 @@ def _translation_rows(
 
 def _solve_translation(pairs: list[tuple[Feature, Feature]], R: Array) -> Array:
     A, b, _ = _translation_rows(pairs, R)
-    U, S, Vt = np.linalg.svd(A, full_matrices=False)
+    _, S, Vt = np.linalg.svd(A, full_matrices=False)
     if len(S) < 3 or S[-1] <= tolerance.DEGENERATE_RATIO * S[0]:
         free = Vt[-1] if len(S) == 3 else np.cross(Vt[0], Vt[1]) if len(S) == 2 else None
         where = f" along {np.round(free, 6).tolist()} (world frame)" if free is not None else ""
@@ -584,9 +584,10 @@ def register_unconstrained(
     A, b = np.array(rows), np.array(rhs)
     S = np.linalg.svd(A, compute_uv=False)
     if len(S) < 12 or S[-1] <= tolerance.DEGENERATE_RATIO * S[0]:
+        rank = int(np.count_nonzero(S / S[0] > tolerance.DEGENERATE_RATIO))
         raise UnderdeterminedError(
             f"the unconstrained method cannot fix the 12 entries of T from {_counts(pairs)} "
-            f"(rank {int(np.sum(S > tolerance.DEGENERATE_RATIO * S[0]))} of 12): it needs at "
+            f"(rank {rank} of 12): it needs at "
             "least 4 planes in general position or 4 non-coplanar points; use method "
             "'orthogonal'",
             missing="equations for T",
@@ -622,7 +623,9 @@ def register_features(
     oriented: bool = True,
     method: str = "orthogonal",
 ) -> Registration:
-    """``T_world_object`` from (nominal, measured) feature pairs: what ``POST /geometry/register`` calls.
+    """``T_world_object`` from (nominal, measured) feature pairs.
+
+    What ``POST /api/v1/geometry/register`` calls.
 
     Parameters
     ----------
