@@ -723,16 +723,74 @@ def _cylinder_apply(state: tuple[Array, Array, float], step: Array) -> tuple[Arr
     return x1, a2, radius + float(step[4])
 
 
+def _fibonacci_hemisphere(n: int) -> Array:
+    """``n`` nearly uniform unit vectors on the upper hemisphere (golden-angle spiral)."""
+    k = np.arange(n) + 0.5
+    z = 1.0 - k / n
+    phi = k * np.pi * (3.0 - np.sqrt(5.0))
+    s = np.sqrt(1.0 - z * z)
+    return np.column_stack([s * np.cos(phi), s * np.sin(phi), z])
+
+
+#: Candidate axis directions tried for a cylinder's start besides the three PCA axes.
+_CYLINDER_DIRECTIONS = _fibonacci_hemisphere(60)
+
+#: Starts refined by Gauss-Newton (the best by the cost of their projected 2D circle).
+_CYLINDER_STARTS = 4
+
+#: The start search scores directions on at most this many points (evenly strided).
+_CYLINDER_SCORE_POINTS = 600
+
+
+def _cylinder_starts(c: _Centred) -> list[tuple[Array, tuple[float, float, float]]]:
+    """Start axes: the PCA axes and a hemisphere of directions, scored on a subsample.
+
+    For each direction the points are projected onto the plane across it and a 2D
+    Kåsa circle is fitted; the geometric cost Σ(ρ − r)² of that circle ranks the
+    directions. The best ``_CYLINDER_STARTS`` (distinct by more than ~10°) are
+    returned with their circles computed on all points. Robust on partial arcs and on
+    few points scattered over a short, thick cylinder, where PCA alone misleads.
+    """
+    stride = max(1, len(c.Q) // _CYLINDER_SCORE_POINTS)
+    Qs = c.Q[::stride]
+    directions = np.vstack([c.eigenvectors.T, _CYLINDER_DIRECTIONS])
+    scored = []
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+        for a in directions:
+            u, v = perpendicular_basis(a)
+            x, y = Qs @ u, Qs @ v
+            xa, xb, radius = _kasa_2d(x, y)
+            if not np.isfinite(radius) or radius > 1e6 * c.scale:
+                continue
+            cost = float(np.sum((np.hypot(x - xa, y - xb) - radius) ** 2))
+            if np.isfinite(cost):
+                scored.append((cost, a))
+    scored.sort(key=lambda item: item[0])
+    chosen: list[Array] = []
+    for _, a in scored:
+        if all(abs(float(a @ b)) < 0.985 for b in chosen):
+            chosen.append(a)
+        if len(chosen) == _CYLINDER_STARTS:
+            break
+    out = []
+    for a in chosen:
+        u, v = perpendicular_basis(a)
+        out.append((a, _kasa_2d(c.Q @ u, c.Q @ v)))
+    return out
+
+
 def fit_cylinder(
     points: ArrayLike, *, probe_radius: float = 0.0, material: str = "outside"
 ) -> FitResult:
     """Orthogonal least-squares cylinder: minimises Σ (distance to axis − r)².
 
-    Start: each eigenvector of the scatter matrix in turn as the axis direction, with
-    a 2D Kåsa circle of the points projected along it; each start is refined by
-    Gauss–Newton/LM over (axis shift 2, axis tilt 2, radius) and the converged fit
-    with the smallest sum of squares is returned. This finds the axis of long
-    cylinders (largest eigenvector), short rings (smallest) and partial arcs.
+    Starts: the three PCA axes and 60 directions spread over a hemisphere, each
+    scored by the cost of a 2D Kåsa circle of the points projected along it (on a
+    subsample); the four best distinct directions are refined by Gauss–Newton/LM over
+    (axis shift 2, axis tilt 2, radius) and the converged fit with the smallest sum
+    of squares is returned. This finds the axis of long cylinders, short rings,
+    partial arcs and a few points scattered on a thick cylinder, where PCA alone
+    misleads.
 
     Parameters
     ----------
@@ -761,15 +819,10 @@ def fit_cylinder(
     fun = _cylinder_fun(c.Q)
     best: tuple[float, Any] | None = None
     errors: list[Exception] = []
-    for k in (2, 0, 1):
-        a0 = c.eigenvectors[:, k].copy()
+    for a0, (xa, xb, radius0) in _cylinder_starts(c):
         u0, v0 = perpendicular_basis(a0)
+        start = (xa * u0 + xb * v0, a0, radius0)
         try:
-            with np.errstate(divide="ignore", invalid="ignore"):
-                xa, xb, radius0 = _kasa_2d(c.Q @ u0, c.Q @ v0)
-            if not np.isfinite(radius0) or radius0 > 1e6 * c.scale:
-                continue
-            start = (xa * u0 + xb * v0, a0, radius0)
             state, r, J, it = _gauss_newton(fun, _cylinder_apply, start, weights, "cylinder")
         except (NotConvergedError, DegenerateGeometryError, np.linalg.LinAlgError) as exc:
             errors.append(exc)
