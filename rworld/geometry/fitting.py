@@ -399,7 +399,7 @@ def fit_plane(
 
     Examples
     --------
-    >>> fit_plane([[0, 0, 0], [1, 0, 0], [2, 0, 0]])
+    >>> fit_plane([[0, 0, 0], [1, 0, 0], [2, 0, 0]])  # doctest: +ELLIPSIS
     Traceback (most recent call last):
     ...
     rworld.errors.DegenerateGeometryError: 3 collinear points cannot define a plane ...

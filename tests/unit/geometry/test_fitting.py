@@ -1,0 +1,221 @@
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from rworld.errors import (
+    DegenerateGeometryError,
+    InvalidGeometryError,
+    UnderdeterminedError,
+)
+from rworld.geometry.fitting import (
+    fit_circle,
+    fit_cylinder,
+    fit_feature,
+    fit_line,
+    fit_plane,
+    fit_point,
+    fit_sphere,
+    perpendicular_basis,
+)
+
+RNG_SEED = 20261214
+
+
+def _square(z: float = 0.0) -> np.ndarray:
+    return np.array([[0, 0, z], [1, 0, z], [1, 1, z], [0, 1, z]], dtype=float)
+
+
+def test_plane_through_the_centroid_with_smallest_eigenvector() -> None:
+    fit = fit_plane(_square(2.0))
+    np.testing.assert_allclose(fit.feature.normal, [0, 0, 1], atol=1e-15)
+    assert fit.feature.offset == pytest.approx(-2.0)
+    np.testing.assert_allclose(fit.residuals, 0, atol=1e-15)
+    assert fit.n_points == 4
+    assert fit.covariance is not None and fit.covariance.shape == (4, 4)
+
+
+def test_plane_orientation_toward_outside_point_and_last_point() -> None:
+    assert fit_plane(_square(), outside_point=[0, 0, -1]).feature.normal[2] == pytest.approx(-1)
+    P = np.vstack([_square(), [[0.5, 0.5, -3.0]]])
+    fit = fit_plane(P, last_point_is_outside=True)
+    assert fit.feature.normal[2] == pytest.approx(-1)
+    assert fit.n_points == 4  # the orientation point is not fitted
+
+
+def test_plane_residuals_signed_along_the_normal() -> None:
+    P = _square()
+    P[0, 2] = 0.01
+    P[2, 2] = 0.01
+    fit = fit_plane(P, outside_point=[0, 0, 5])
+    assert fit.residuals[0] > 0 and fit.residuals[1] < 0
+    assert fit.rms == pytest.approx(0.005)
+    assert fit.max_abs_residual == pytest.approx(0.005)
+
+
+def test_plane_probe_compensation_moves_toward_the_material() -> None:
+    fit = fit_plane(_square(1.0), outside_point=[0, 0, 5], probe_radius=0.002)
+    # probe centres at z = 1 above the material: the surface is at z = 0.998
+    assert float(fit.feature.signed_distance(np.array([0, 0, 0.998]))) == pytest.approx(
+        0, abs=1e-15
+    )
+    with pytest.raises(InvalidGeometryError, match="outside_point"):
+        fit_plane(_square(1.0), probe_radius=0.002)
+
+
+@pytest.mark.parametrize(
+    "points, error, match",
+    [
+        ([[0, 0, 0], [1, 0, 0]], UnderdeterminedError, "at least 3"),
+        ([[0, 0, 0], [1, 0, 0], [2, 0, 0]], DegenerateGeometryError, "collinear"),
+        ([[1, 1, 1]] * 5, DegenerateGeometryError, "coincide"),
+        ([[0, 0, 0], [1, 0, 0], [0, np.nan, 0]], InvalidGeometryError, "NaN"),
+    ],
+)
+def test_plane_degenerate_input(points, error, match) -> None:
+    with pytest.raises(error, match=match):
+        fit_plane(points)
+
+
+def test_plane_orientation_point_on_the_plane_is_refused() -> None:
+    with pytest.raises(DegenerateGeometryError, match="orientation point"):
+        fit_plane(_square(), outside_point=[0.3, 0.3, 0.0])
+
+
+def test_plane_far_from_origin_is_exact() -> None:
+    rng = np.random.default_rng(RNG_SEED)
+    n = np.array([1.0, 2.0, 2.0]) / 3.0
+    u, v = perpendicular_basis(n)
+    x0 = np.array([100.0, -100.0, 100.0])
+    s, t = rng.uniform(-0.05, 0.05, size=(2, 1000))
+    fit = fit_plane(x0 + np.outer(s, u) + np.outer(t, v), outside_point=x0 + n)
+    np.testing.assert_allclose(fit.feature.normal, n, atol=1e-12)
+    assert abs(float(fit.feature.signed_distance(x0))) < 1e-11
+
+
+def test_line_direction_runs_first_to_last() -> None:
+    P = np.array([[3.0, 0, 0], [2.0, 0, 0], [1.0, 0, 0]])
+    fit = fit_line(P)
+    np.testing.assert_allclose(fit.feature.direction, [-1, 0, 0])
+    np.testing.assert_allclose(fit.feature.point, [2, 0, 0])
+    assert fit.covariance is not None and fit.covariance.shape == (6, 6)
+    with pytest.raises(DegenerateGeometryError, match="first and last"):
+        fit_line([[0, 0, 0], [1, 0, 0], [0, 0, 0]])
+
+
+def test_point_is_the_mean() -> None:
+    fit = fit_point([[0, 0, 0], [2, 0, 0]])
+    np.testing.assert_allclose(fit.feature.center, [1, 0, 0])
+    np.testing.assert_allclose(fit.residuals, [1, 1])
+    assert fit_point([[1, 2, 3]]).covariance is None
+
+
+def _sphere_cap(n: int, half_deg: float, center, radius, seed: int = 1) -> np.ndarray:
+    rng = np.random.default_rng(seed)
+    z = rng.uniform(np.cos(np.radians(half_deg)), 1, n)
+    phi = rng.uniform(0, 2 * np.pi, n)
+    s = np.sqrt(1 - z * z)
+    return np.asarray(center) + radius * np.column_stack([s * np.cos(phi), s * np.sin(phi), z])
+
+
+def test_sphere_on_a_30_degree_cap_far_away() -> None:
+    center = np.array([100.0, 50.0, -100.0])
+    P = _sphere_cap(300, 15, center, 0.02)
+    fit = fit_sphere(P)
+    np.testing.assert_allclose(fit.feature.center, center, atol=1e-12)
+    assert fit.feature.radius == pytest.approx(0.02, abs=1e-12)
+
+
+def test_sphere_probe_compensation_by_material() -> None:
+    P = _sphere_cap(200, 80, [0, 0, 0], 0.015)
+    assert fit_sphere(P, probe_radius=0.005).feature.radius == pytest.approx(0.010)
+    assert fit_sphere(P, probe_radius=0.005, material="inside").feature.radius == pytest.approx(
+        0.020
+    )
+    with pytest.raises(InvalidGeometryError, match="probe radius"):
+        fit_sphere(P, probe_radius=0.02)
+
+
+def test_sphere_residuals_positive_outside() -> None:
+    P = _sphere_cap(100, 90, [0, 0, 0], 1.0)
+    P[:50] *= 1.001
+    P[50:] *= 0.999
+    fit = fit_sphere(P)
+    assert np.all(fit.residuals[:50] > 0) and np.all(fit.residuals[50:] < 0)
+
+
+def test_sphere_coplanar_points_are_degenerate() -> None:
+    a = np.linspace(0, 2 * np.pi, 10, endpoint=False)
+    with pytest.raises(DegenerateGeometryError, match="coplanar"):
+        fit_sphere(np.column_stack([np.cos(a), np.sin(a), np.zeros(10)]))
+    with pytest.raises(UnderdeterminedError):
+        fit_sphere(_sphere_cap(3, 90, [0, 0, 0], 1))
+
+
+def test_circle_on_a_60_degree_arc_far_away() -> None:
+    n = np.array([0.3, -0.4, 0.5])
+    n /= np.linalg.norm(n)
+    u, v = perpendicular_basis(n)
+    center = np.array([-100.0, 100.0, 30.0])
+    a = np.linspace(0, np.pi / 3, 25)
+    P = center + 0.04 * (np.outer(np.cos(a), u) + np.outer(np.sin(a), v))
+    fit = fit_circle(P)
+    np.testing.assert_allclose(fit.feature.center, center, atol=1e-11)
+    np.testing.assert_allclose(fit.feature.normal, n, atol=1e-10)  # counter-clockwise order
+    assert fit.feature.radius == pytest.approx(0.04, abs=1e-12)
+    assert fit_circle(P[::-1]).feature.normal @ n == pytest.approx(-1)
+    assert fit_circle(P, probe_radius=0.001, material="inside").feature.radius == pytest.approx(
+        0.041
+    )
+
+
+def test_circle_degenerate() -> None:
+    with pytest.raises(DegenerateGeometryError, match="collinear"):
+        fit_circle([[0, 0, 0], [1, 1, 1], [2, 2, 2], [3, 3, 3]])
+
+
+def test_quarter_cylinder() -> None:
+    rng = np.random.default_rng(RNG_SEED)
+    d = np.array([1.0, 1.0, 1.0]) / np.sqrt(3)
+    u, v = perpendicular_basis(d)
+    x0 = np.array([100.0, 0.0, -100.0])
+    a = rng.uniform(0, np.pi / 2, 400)
+    z = rng.uniform(-0.1, 0.1, 400)
+    P = x0 + np.outer(z, d) + 0.03 * (np.outer(np.cos(a), u) + np.outer(np.sin(a), v))
+    fit = fit_cylinder(P, probe_radius=0.002)
+    f = fit.feature
+    assert abs(float(f.direction @ d)) == pytest.approx(1, abs=1e-15)
+    assert float(f.axis.distance(x0[None])[0]) < 1e-11
+    assert f.radius == pytest.approx(0.028, abs=1e-12)
+    assert fit.covariance is not None and fit.covariance.shape == (7, 7)
+    assert float(f.direction @ (P[-1] - P[0])) >= 0
+
+
+def test_fit_feature_dispatch_and_refusals() -> None:
+    P = _sphere_cap(50, 60, [0, 0, 0], 1)
+    assert fit_feature("sphere", P).kind == "sphere"
+    with pytest.raises(InvalidGeometryError, match="unknown"):
+        fit_feature("torus", P)
+    with pytest.raises(InvalidGeometryError, match="planes only"):
+        fit_feature("sphere", P, outside_point=[0, 0, 5])
+    with pytest.raises(InvalidGeometryError, match="not defined for a line"):
+        fit_feature("line", P, probe_radius=0.001)
+    with pytest.raises(InvalidGeometryError, match="material"):
+        fit_feature("sphere", P, material="metal")
+    with pytest.raises(InvalidGeometryError, match="probe_radius"):
+        fit_feature("sphere", P, probe_radius=-1)
+
+
+def test_covariance_matches_monte_carlo_for_a_sphere() -> None:
+    rng = np.random.default_rng(RNG_SEED)
+    base = _sphere_cap(400, 60, [0, 0, 0], 0.05, seed=3)
+    sigma = 1e-5
+    E = base / np.linalg.norm(base, axis=1)[:, None]
+    estimates, covs = [], []
+    for _ in range(200):
+        fit = fit_sphere(base + rng.normal(0, sigma, 400)[:, None] * E)
+        estimates.append(np.append(fit.feature.center, fit.feature.radius))
+        covs.append(fit.covariance)
+    empirical = np.cov(np.array(estimates).T)
+    predicted = np.mean(covs, axis=0)
+    np.testing.assert_allclose(np.sqrt(np.diag(predicted)), np.sqrt(np.diag(empirical)), rtol=0.2)
