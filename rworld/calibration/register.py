@@ -545,8 +545,9 @@ def register_unconstrained(
     Raises
     ------
     UnderdeterminedError
-        The equations do not fix all 12 entries (fewer than 4 planes in general
-        position, or fewer than 4 non-coplanar points): use ``method='orthogonal'``.
+        The equations do not fix all 12 entries (fewer than 3 planes with independent
+        normals, 2 non-parallel lines or 4 non-coplanar points). With the last row of T
+        fixed, 3 such planes already fix T (the report's 16-unknown form needs 4).
     """
     pairs = _check_pairs(pairs)
     groups: list[tuple[str, Feature, Feature]] = []
@@ -588,8 +589,8 @@ def register_unconstrained(
         raise UnderdeterminedError(
             f"the unconstrained method cannot fix the 12 entries of T from {_counts(pairs)} "
             f"(rank {rank} of 12): it needs at "
-            "least 4 planes in general position or 4 non-coplanar points; use method "
-            "'orthogonal'",
+            "least 3 planes with independent normals, 2 non-parallel lines or 4 non-coplanar "
+            "points; use method 'orthogonal'",
             missing="equations for T",
         )
     x = np.linalg.lstsq(A, b, rcond=None)[0]

@@ -1,0 +1,149 @@
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from scipy.spatial.transform import Rotation
+
+from rworld.calibration.register import kabsch, register_features
+from rworld.errors import DegenerateGeometryError, InvalidGeometryError, UnderdeterminedError
+from rworld.geometry.features import Circle, Line, Plane, Point
+
+
+def _pose(seed: int) -> np.ndarray:
+    T = np.eye(4)
+    T[:3, :3] = Rotation.random(random_state=seed).as_matrix()
+    T[:3, 3] = np.random.default_rng(seed).normal(size=3) * 5
+    return T
+
+
+T_TRUE = _pose(7)
+BOX = [Plane([1, 0, 0], 0), Plane([0, 1, 0], 0), Plane([0, 0, 1], 0), Plane([1, 1, 1], -1)]
+EDGES = [Line([0, 0, 0], [1, 0, 0]), Line([0, 0.2, 0.3], [0, 0, 1]), Line([1, 0, 1], [0, 1, 0])]
+CORNERS = [Point([0, 0, 0]), Point([0.2, 0, 0]), Point([0, 0.3, 0]), Point([0, 0, 0.1])]
+
+
+def _pairs(features, T=T_TRUE):
+    return [(f, f.transformed(T)) for f in features]
+
+
+@pytest.mark.parametrize(
+    "features, oriented, method",
+    [
+        (BOX[:3], True, "orthogonal"),
+        (BOX, False, "orthogonal"),
+        (BOX, True, "unconstrained"),
+        (BOX, False, "unconstrained"),
+        (EDGES[:2], True, "orthogonal"),
+        (EDGES, False, "orthogonal"),
+        (EDGES[:2], True, "unconstrained"),
+        (CORNERS[:3], True, "orthogonal"),
+        (CORNERS[:3], False, "orthogonal"),
+        (CORNERS, True, "unconstrained"),
+        ([BOX[0], Line([0, 0.2, 0.3], [1, 1, 2])], True, "orthogonal"),
+        ([BOX[0], BOX[1], EDGES[0]], True, "orthogonal"),
+        ([BOX[2], CORNERS[0], CORNERS[1]], True, "orthogonal"),
+    ],
+)
+def test_noise_free_features_recover_the_pose(features, oriented, method) -> None:
+    reg = register_features(_pairs(features), oriented=oriented, method=method)
+    np.testing.assert_allclose(reg.pose, T_TRUE, atol=1e-12)
+    assert reg.rms < 1e-12
+    assert reg.orthogonality_error < 1e-12
+
+
+def test_reflection_is_never_returned() -> None:
+    A = np.eye(3)
+    Q = -np.eye(3)  # the best orthogonal map is a reflection; Kabsch must refuse it
+    R, _ = kabsch(A, Q)
+    assert np.linalg.det(R) == pytest.approx(1.0)
+
+
+def test_covariance_and_residuals_with_noise() -> None:
+    rng = np.random.default_rng(3)
+    pairs = []
+    for f in [*BOX, Plane([1, -1, 0.5], 0.2)]:
+        m = f.transformed(T_TRUE)
+        pairs.append((f, Plane(m.normal + rng.normal(0, 1e-5, 3), m.offset + rng.normal(0, 1e-5))))
+    reg = register_features(pairs)
+    assert reg.covariance is not None and reg.covariance.shape == (6, 6)
+    assert np.all(np.linalg.eigvalsh(reg.covariance) > 0)
+    assert len(reg.residuals) == 5 and len(reg.angular_residuals) == 5
+    assert 0 < reg.rms < 1e-4
+    assert np.allclose(reg.pose, T_TRUE, atol=1e-4)
+
+
+@pytest.mark.parametrize(
+    "features, oriented, method, error, match",
+    [
+        (BOX[:1], True, "orthogonal", DegenerateGeometryError, "rotation is not determined"),
+        (
+            [BOX[0], Plane([2, 0, 0], -1)],
+            True,
+            "orthogonal",
+            DegenerateGeometryError,
+            "parallel",
+        ),
+        (BOX[:2], True, "orthogonal", DegenerateGeometryError, "translation is not determined"),
+        (
+            [BOX[0], BOX[1], Plane([1, 1, 0], 0)],
+            True,
+            "orthogonal",
+            DegenerateGeometryError,
+            "translation is not determined",
+        ),
+        (
+            [Point([0, 0, 0]), Point([1, 0, 0]), Point([2, 0, 0])],
+            True,
+            "orthogonal",
+            DegenerateGeometryError,
+            "parallel",
+        ),
+        (
+            [Point([0, 0, 0]), Point([1, 0, 0]), Point([2, 0, 0])],
+            False,
+            "orthogonal",
+            DegenerateGeometryError,
+            "collinear",
+        ),
+        (BOX[:3], False, "orthogonal", UnderdeterminedError, "intersection point"),
+        (BOX[:2], True, "unconstrained", UnderdeterminedError, "12 entries"),
+        (
+            [BOX[0], EDGES[1]],
+            True,
+            "orthogonal",
+            DegenerateGeometryError,
+            "translation is not determined",
+        ),
+    ],
+)
+def test_degenerate_information_says_what_is_missing(features, oriented, method, error, match):
+    with pytest.raises(error, match=match):
+        register_features(_pairs(features), oriented=oriented, method=method)
+
+
+def test_invalid_requests() -> None:
+    with pytest.raises(InvalidGeometryError, match="method"):
+        register_features(_pairs(BOX), method="magic")
+    with pytest.raises(InvalidGeometryError, match="plane, line or point"):
+        c = Circle([0, 0, 0], [0, 0, 1], 1)
+        register_features([(c, c)])
+    with pytest.raises(InvalidGeometryError, match="one kind"):
+        register_features([(BOX[0], EDGES[0])])
+    with pytest.raises(UnderdeterminedError):
+        register_features([])
+
+
+def test_unconstrained_loses_orthogonality_under_coefficient_errors() -> None:
+    rng = np.random.default_rng(11)
+    planes = [Plane(rng.normal(size=3), rng.normal()) for _ in range(5)]
+    pairs = []
+    for f in planes:
+        m = f.transformed(T_TRUE)
+        eps = rng.uniform(0.001, 0.01, 4) * rng.choice([-1, 1], 4)
+        q = np.append(m.normal, m.offset) * (1 + eps)
+        pairs.append((f, Plane(q[:3], q[3] / np.linalg.norm(q[:3]))))
+    ortho = register_features(pairs, method="orthogonal")
+    free = register_features(pairs, method="unconstrained")
+    assert ortho.orthogonality_error < 1e-12
+    assert np.linalg.det(ortho.pose[:3, :3]) == pytest.approx(1.0)
+    assert free.orthogonality_error > 1e-6
