@@ -163,47 +163,70 @@ class _Centred:
     """Centred data: Q = P − centroid, the scatter QᵀQ and its eigen-decomposition."""
 
     centroid: Array
-    Q: Array  # P − centroid (− m when the caller asked for the cheap form)
+    Q: Array | None  # P − centroid, or None when the caller asked not to keep it
     eigenvalues: Array  # ascending
     eigenvectors: Array  # columns
     scale: float  # RMS distance of the points to their centroid (m)
-    offset: Array  # what Q still has to lose to be exactly centred (zeros by default)
+    n: int
+
+    @property
+    def centred(self) -> Array:
+        """Q, shape (N, 3); only for fits that asked to keep it."""
+        if self.Q is None:
+            raise RuntimeError("the centred points were not kept (keep_q=False)")
+        return self.Q
 
 
-def _centre(P: Array, kind: str, exact_q: bool = True) -> _Centred:
+#: Rows per block when the scatter of a large point set is accumulated without
+#: materialising the centred copy (a block of 3 × 2¹⁶ floats stays in cache).
+_SCATTER_BLOCK = 1 << 16
+
+
+def _centre(P: Array, kind: str, keep_q: bool = True) -> _Centred:
     """Centre the points; the scatter is formed from centred data (no cancellation).
 
     The means are BLAS products with a weight vector (far faster than ``mean(axis=0)``
     on (N, 3) data); the round-off m of the first mean is measured on the centred
-    data and folded back (into the centroid and, exactly, into the scatter). With
-    ``exact_q=False`` the returned Q keeps that tiny offset m (the caller corrects
-    for it), saving one pass over large data.
+    data and folded back exactly (into the centroid and the scatter). With
+    ``keep_q=False`` the scatter is accumulated block by block and the centred copy
+    is not kept (the plane fit needs only the scatter).
     """
     N = len(P)
-    w = np.full(N, 1.0 / N)
-    centroid = w @ P
-    Q = P - centroid
-    m = w @ Q  # round-off of the first mean
-    S = Q.T @ Q - N * np.outer(m, m)
+    centroid = np.full(N, 1.0 / N) @ P
+    if keep_q or N <= _SCATTER_BLOCK:
+        Q = P - centroid
+        m = np.full(N, 1.0 / N) @ Q  # round-off of the first mean
+        S = Q.T @ Q - N * np.outer(m, m)
+        if keep_q and np.any(m != 0.0):
+            Q = Q - m
+    else:
+        S = np.zeros((3, 3))
+        total = np.zeros(3)
+        ones = np.ones(_SCATTER_BLOCK)
+        for i in range(0, N, _SCATTER_BLOCK):
+            B = P[i : i + _SCATTER_BLOCK] - centroid
+            S += B.T @ B
+            total += ones[: len(B)] @ B
+        m = total / N
+        S -= N * np.outer(m, m)
+        Q = None
     centroid = centroid + m
-    if exact_q and np.any(m != 0.0):
-        Q = Q - m
     lam, V = np.linalg.eigh(S)
     lam = np.clip(lam, 0.0, None)
     scale = float(np.sqrt(lam.sum() / N))
     if scale <= tolerance.COINCIDENT_SPREAD * max(1.0, float(np.linalg.norm(centroid))):
         raise DegenerateGeometryError(
-            f"all {len(P)} points coincide (spread {scale:.3g} m); a {kind} needs points "
+            f"all {N} points coincide (spread {scale:.3g} m); a {kind} needs points "
             "spread over the feature: probe at distinct places"
         )
-    return _Centred(centroid, Q, lam, V, scale, m if not exact_q else np.zeros(3))
+    return _Centred(centroid, Q if keep_q else None, lam, V, scale, N)
 
 
 def _check_not_collinear(c: _Centred, kind: str) -> None:
     ratio = float(np.sqrt(c.eigenvalues[1] / c.eigenvalues[2]))
     if ratio < tolerance.FIT_DEGENERATE_RATIO:
         raise DegenerateGeometryError(
-            f"{len(c.Q)} collinear points cannot define a {kind} (spread across the line is "
+            f"{c.n} collinear points cannot define a {kind} (spread across the line is "
             f"{ratio:.3g} of the spread along it); probe at least one point off the line"
         )
 
@@ -212,7 +235,7 @@ def _check_not_coplanar(c: _Centred, kind: str) -> None:
     ratio = float(np.sqrt(c.eigenvalues[0] / c.eigenvalues[2]))
     if ratio < tolerance.FIT_DEGENERATE_RATIO:
         raise DegenerateGeometryError(
-            f"{len(c.Q)} coplanar points cannot define a {kind} (it is not unique through "
+            f"{c.n} coplanar points cannot define a {kind} (it is not unique through "
             "a plane curve); probe at least one point off their plane"
         )
 
@@ -298,6 +321,7 @@ def _gauss_newton(
     lam = 0.0
     W = np.diag(weights)
     Winv = np.diag(1.0 / weights)
+    prev_size = 1.0  # relative units: the first prediction assumes quadratic convergence
     for iteration in range(1, tolerance.FIT_MAX_ITERATIONS + 1):
         # Solve in relative units (columns scaled) so the system is well conditioned.
         Js = J @ Winv
@@ -336,10 +360,15 @@ def _gauss_newton(
                 )
         decrease = cost - cost2
         state, r, J, cost = trial, r2, J2, cost2
+        # Converged: the step is below FIT_STEP; or it is small and either the cost no
+        # longer moves (round-off floor) or the next step, predicted from the last two
+        # (size² / previous: GN on small residuals converges at least that fast), is.
         if size < tolerance.FIT_STEP or (
-            size < tolerance.FIT_STAGNATION_STEP and decrease <= 1e-12 * cost
+            size < tolerance.FIT_STAGNATION_STEP
+            and (decrease <= 1e-12 * cost or size * size / prev_size < tolerance.FIT_STEP)
         ):
             return state, r, J, iteration
+        prev_size = size
         lam = 0.0 if lam < 1e-6 else lam / 10.0
     raise NotConvergedError(
         f"{kind} fit did not converge in {tolerance.FIT_MAX_ITERATIONS} iterations; "
@@ -421,7 +450,7 @@ def fit_plane(
     elif outside_point is not None:
         orientation = finite_array(outside_point, (3,), "outside_point")
     rp = _check_probe(probe_radius, "outside")
-    c = _centre(P, "plane", exact_q=False)
+    c = _centre(P, "plane", keep_q=False)
     _check_not_collinear(c, "plane")
     n = c.eigenvectors[:, 0].copy()
     if orientation is not None:
@@ -441,9 +470,11 @@ def fit_plane(
             )
         if n[int(np.argmax(np.abs(n)))] < 0.0:
             n = -n
-    residuals = c.Q @ n
-    residuals -= float(c.offset @ n)
     offset = -float(n @ c.centroid)
+    # n·p + c straight from the raw points: one BLAS pass, no centred copy; the
+    # cancellation costs about eps·|p| (2e-14 m at 100 m from the origin).
+    residuals = P @ n
+    residuals += offset
     # Minimal parametrisation: (shift along n at the centroid, tilt toward u, tilt toward v).
     u, v = c.eigenvectors[:, 2], c.eigenvectors[:, 1]
     N = len(P)
@@ -488,8 +519,8 @@ def fit_line(points: ArrayLike) -> FitResult:
     if along < 0.0:
         d = -d
     u, v = c.eigenvectors[:, 1], c.eigenvectors[:, 0]
-    t = c.Q @ d
-    perp = c.Q - np.outer(t, d)
+    t = c.centred @ d
+    perp = c.centred - np.outer(t, d)
     residuals = np.linalg.norm(perp, axis=1)
     N = len(P)
     stt = float(t @ t)
@@ -540,16 +571,75 @@ def _sphere_apply(state: tuple[Array, float], step: Array) -> tuple[Array, float
 
 
 def _algebraic_sphere(Q: Array) -> tuple[Array, float]:
-    """Linear (Kåsa) start: |q|² = 2 q·c + k, r² = k + |c|²; biased on caps."""
-    A = np.empty((len(Q), 4))
-    A[:, :3] = 2.0 * Q
-    A[:, 3] = 1.0
+    """Linear (Kåsa) start: |q|² = 2 q·c + k, r² = k + |c|²; biased on caps.
+
+    Solved from its 4×4 normal equations: the data are centred, so they are well
+    conditioned, and this is only the start of the geometric iteration.
+    """
+    N = len(Q)
     b = np.einsum("ij,ij->i", Q, Q)
-    x = np.linalg.lstsq(A, b, rcond=None)[0]
+    sq = np.ones(N) @ Q
+    A = np.empty((4, 4))
+    A[:3, :3] = 4.0 * (Q.T @ Q)
+    A[:3, 3] = A[3, :3] = 2.0 * sq
+    A[3, 3] = N
+    rhs = np.append(2.0 * (b @ Q), b.sum())
+    x = np.linalg.solve(A, rhs)
     r2 = x[3] + x[:3] @ x[:3]
     center = x[:3]
     radius = float(np.sqrt(r2)) if r2 > 0 else float(np.mean(np.linalg.norm(Q - center, axis=1)))
     return center, radius
+
+
+def _sphere_gauss_newton(
+    Q: Array, center: Array, radius: float, scale: float
+) -> tuple[tuple[Array, float], Array, Array, int] | None:
+    """Plain Gauss–Newton for the sphere with JᵀJ and Jᵀr formed from sums.
+
+    J = [−e, −1] with e the unit vectors from the centre (never materialised).
+    Stops when the step is below ``FIT_STEP`` (relative to ``scale``) or the next
+    step, predicted from the last two (``size² / previous``, which bounds both the
+    quadratic and the fast linear convergence of GN on small residuals), is.
+    Returns None when a step fails to lower the cost (the caller then runs the
+    damped solver), else ((centre, radius), r, JᵀJ, iterations).
+    """
+    N = len(Q)
+    ones = np.ones(N)
+    prev_cost = np.inf
+    prev_size = np.inf
+    done = False
+    for iteration in range(1, tolerance.FIT_MAX_ITERATIONS + 1):
+        D = Q - center
+        dist = np.sqrt(np.einsum("ij,ij->i", D, D))
+        r = dist - radius
+        cost = float(r @ r)
+        if cost > prev_cost * (1.0 + tolerance.FIT_COST_ROUNDOFF):
+            return None
+        E = D / dist[:, None]
+        H = np.empty((4, 4))
+        H[:3, :3] = E.T @ E
+        H[:3, 3] = H[3, :3] = ones @ E
+        H[3, 3] = N
+        if done:
+            return (center, radius), r, H, iteration - 1
+        g = np.append(r @ E, r.sum())  # = −Jᵀr
+        try:
+            step = np.linalg.solve(H, g)
+        except np.linalg.LinAlgError:
+            return None
+        size = float(np.max(np.abs(step))) / scale
+        center = center + step[:3]
+        radius = radius + float(step[3])
+        done = size < tolerance.FIT_STEP or (
+            iteration >= 2
+            and size < tolerance.FIT_STAGNATION_STEP
+            and size * size / prev_size < tolerance.FIT_STEP
+        )
+        prev_cost, prev_size = cost, size
+    raise NotConvergedError(
+        f"sphere fit did not converge in {tolerance.FIT_MAX_ITERATIONS} iterations; check the "
+        "points belong to one sphere"
+    )
 
 
 def fit_sphere(
@@ -574,12 +664,16 @@ def fit_sphere(
     c = _centre(P, "sphere")
     _check_not_collinear(c, "sphere")
     _check_not_coplanar(c, "sphere")
-    start = _algebraic_sphere(c.Q)
+    center0, radius0 = _algebraic_sphere(c.centred)
     weights = np.full(4, 1.0 / c.scale)
-    (center, radius), r, J, it = _gauss_newton(
-        _sphere_fun(c.Q), _sphere_apply, start, weights, "sphere"
-    )
-    H = J.T @ J
+    fast = _sphere_gauss_newton(c.centred, center0, radius0, c.scale)
+    if fast is not None:
+        (center, radius), r, H, it = fast
+    else:
+        (center, radius), r, J, it = _gauss_newton(
+            _sphere_fun(c.centred), _sphere_apply, (center0, radius0), weights, "sphere"
+        )
+        H = J.T @ J
     _check_determined(H, weights, "sphere")
     cov = _covariance(H, float(r @ r), len(P) - 4, np.eye(4), weights)
     surface = _compensated_radius(radius, rp, material, "sphere")
@@ -668,15 +762,15 @@ def fit_circle(
     _check_not_collinear(c, "circle")
     n0 = c.eigenvectors[:, 0].copy()
     # Orient by the sense of travel of the points (mean of consecutive cross products).
-    turn = np.cross(c.Q[:-1], c.Q[1:]).sum(axis=0)
+    turn = np.cross(c.centred[:-1], c.centred[1:]).sum(axis=0)
     if float(turn @ n0) < 0.0:
         n0 = -n0
     u0, v0 = perpendicular_basis(n0)
-    a, b, radius0 = _kasa_2d(c.Q @ u0, c.Q @ v0)
+    a, b, radius0 = _kasa_2d(c.centred @ u0, c.centred @ v0)
     start = (a * u0 + b * v0, n0, radius0)
     weights = np.array([1.0 / c.scale] * 3 + [1.0, 1.0, 1.0 / c.scale])
     (center, n, radius), r, J, it = _gauss_newton(
-        _circle_fun(c.Q), _circle_apply, start, weights, "circle"
+        _circle_fun(c.centred), _circle_apply, start, weights, "circle"
     )
     H = J.T @ J
     _check_determined(H, weights, "circle")
@@ -751,8 +845,8 @@ def _cylinder_starts(c: _Centred) -> list[tuple[Array, tuple[float, float, float
     returned with their circles computed on all points. Robust on partial arcs and on
     few points scattered over a short, thick cylinder, where PCA alone misleads.
     """
-    stride = max(1, len(c.Q) // _CYLINDER_SCORE_POINTS)
-    Qs = c.Q[::stride]
+    stride = max(1, len(c.centred) // _CYLINDER_SCORE_POINTS)
+    Qs = c.centred[::stride]
     directions = np.vstack([c.eigenvectors.T, _CYLINDER_DIRECTIONS])
     scored = []
     with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
@@ -775,7 +869,7 @@ def _cylinder_starts(c: _Centred) -> list[tuple[Array, tuple[float, float, float
     out = []
     for a in chosen:
         u, v = perpendicular_basis(a)
-        out.append((a, _kasa_2d(c.Q @ u, c.Q @ v)))
+        out.append((a, _kasa_2d(c.centred @ u, c.centred @ v)))
     return out
 
 
@@ -816,7 +910,7 @@ def fit_cylinder(
     c = _centre(P, "cylinder")
     _check_not_collinear(c, "cylinder")
     weights = np.array([1.0 / c.scale] * 2 + [1.0, 1.0, 1.0 / c.scale])
-    fun = _cylinder_fun(c.Q)
+    fun = _cylinder_fun(c.centred)
     best: tuple[float, Any] | None = None
     errors: list[Exception] = []
     for a0, (xa, xb, radius0) in _cylinder_starts(c):

@@ -66,3 +66,8 @@ C1_MIN_SINE = 1e-2
 #: Two skew lines whose nominal closest distance is below this (metres) are treated as
 #: intersecting in C1 (one point, the midpoint); otherwise both closest points are used.
 INTERSECTING_LINES_DISTANCE = 1e-9
+
+#: Relative rise of a least-squares cost that is round-off, not divergence: the sum of N
+#: squares near its minimum is computed to about N·eps relative; 1e-12 covers N = 10⁴·⁵
+#: with margin and is far below any real increase of a diverging step.
+FIT_COST_ROUNDOFF = 1e-12
