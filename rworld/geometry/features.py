@@ -80,15 +80,24 @@ def _lst(v: Array) -> list[float]:
 
 @dataclass(frozen=True, eq=False)
 class Plane:
-    """The plane ``n·x + c = 0``: unit ``normal`` n (3,) and ``offset`` c (m)."""
+    """The plane ``n·x + c = 0``: unit ``normal`` n (3,) and ``offset`` c (m).
+
+    A non-unit normal is accepted as the plane it writes: ``Plane([0, 0, 2], -3)`` is
+    2z − 3 = 0, stored as normal (0, 0, 1) and offset −1.5.
+    """
 
     normal: Array
     offset: float
     kind: ClassVar[str] = "plane"
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "normal", unit_vector(self.normal, "plane normal"))
-        object.__setattr__(self, "offset", _scalar(self.offset, "plane offset"))
+        raw = finite_array(self.normal, (3,), "plane normal")
+        norm = float(np.linalg.norm(raw))
+        if norm < tolerance.ZERO_LENGTH:
+            raise InvalidGeometryError("plane normal has zero length; give a non-zero 3-vector")
+        # a non-unit (n, c) is the same plane n·x + c = 0: both are divided by |n|
+        object.__setattr__(self, "normal", raw / norm)
+        object.__setattr__(self, "offset", _scalar(self.offset, "plane offset") / norm)
 
     @property
     def point(self) -> Array:

@@ -84,7 +84,7 @@ def test_orthogonal_method_stays_a_rotation_under_coefficient_errors(seed: int) 
     for f in _features(rng, 5, 0, 0):
         m = f.transformed(T)
         q = np.append(m.normal, m.offset) * (1 + rng.uniform(0.001, 0.01, 4))
-        pairs.append((f, Plane(q[:3], q[3] / np.linalg.norm(q[:3]))))
+        pairs.append((f, Plane(q[:3], q[3])))
     reg = register_features(pairs, method="orthogonal")
     R = reg.pose[:3, :3]
     assert np.max(np.abs(R.T @ R - np.eye(3))) < 1e-12

@@ -141,7 +141,7 @@ def test_unconstrained_loses_orthogonality_under_coefficient_errors() -> None:
         m = f.transformed(T_TRUE)
         eps = rng.uniform(0.001, 0.01, 4) * rng.choice([-1, 1], 4)
         q = np.append(m.normal, m.offset) * (1 + eps)
-        pairs.append((f, Plane(q[:3], q[3] / np.linalg.norm(q[:3]))))
+        pairs.append((f, Plane(q[:3], q[3])))
     ortho = register_features(pairs, method="orthogonal")
     free = register_features(pairs, method="unconstrained")
     assert ortho.orthogonality_error < 1e-12

@@ -38,7 +38,7 @@ FEATURES = [
 def test_unit_vectors_are_normalised_and_plane_offset_scaled_with_them() -> None:
     plane = Plane([0, 0, 2], -3)
     np.testing.assert_allclose(plane.normal, [0, 0, 1])
-    assert plane.offset == -3  # offset is taken as given for the unit normal
+    assert plane.offset == -1.5  # the same plane 2z - 3 = 0, with a unit normal
     np.testing.assert_allclose(Line([0, 0, 0], [0, 3, 4]).direction, [0, 0.6, 0.8])
     np.testing.assert_allclose(Plane.from_point_normal([0, 0, 5], [0, 0, 7]).point, [0, 0, 5])
 
