@@ -149,7 +149,7 @@ def _pose(R: Array, t: Array) -> Array:
 
 
 def _check_pairs(pairs: Sequence[tuple[Feature, Feature]]) -> list[tuple[Feature, Feature]]:
-    out = []
+    out: list[tuple[Feature, Feature]] = []
     for i, pair in enumerate(pairs):
         try:
             nominal, measured = pair
@@ -251,13 +251,14 @@ def _solve_translation(pairs: list[tuple[Feature, Feature]], R: Array) -> Array:
             "point, fixes that direction",
             missing="translation",
         )
-    return np.linalg.lstsq(A, b, rcond=None)[0]
+    return np.asarray(np.linalg.lstsq(A, b, rcond=None)[0], dtype=float)
 
 
 def _pose_covariance(
     pairs: list[tuple[Feature, Feature]], R: Array, t: Array, point_rows_only: bool = False
 ) -> tuple[Array | None, float]:
-    J_rows, r_rows = [], []
+    J_rows: list[Array] = []
+    r_rows: list[float] = []
     for nominal, measured in pairs:
         if isinstance(nominal, (Plane, Line)) and not point_rows_only:
             a = R @ (nominal.normal if isinstance(nominal, Plane) else nominal.direction)
@@ -267,7 +268,7 @@ def _pose_covariance(
         if isinstance(nominal, Plane):
             a = R @ nominal.normal
             J_rows.append(np.concatenate([-np.cross(a, t), -a]))
-            r_rows.append(nominal.offset - a @ t - measured.offset)  # type: ignore[union-attr]
+            r_rows.append(float(nominal.offset - a @ t - measured.offset))  # type: ignore[union-attr]
         elif isinstance(nominal, Line):
             x = R @ nominal.point
             for e in perpendicular_basis(measured.direction):  # type: ignore[union-attr]
@@ -293,7 +294,9 @@ def _pose_covariance(
 def _pair_residuals(
     pairs: list[tuple[Feature, Feature]], R: Array, t: Array
 ) -> tuple[Array, tuple[float | None, ...], tuple[str, ...]]:
-    res, ang, labels = [], [], []
+    res: list[float] = []
+    ang: list[float | None] = []
+    labels: list[str] = []
     for i, (nominal, measured) in enumerate(pairs):
         labels.append(f"pair {i} ({nominal.kind})")
         if isinstance(nominal, Plane):
@@ -600,10 +603,10 @@ def register_unconstrained(
     owner_arr = np.array(owner)
     residuals = np.array([float(np.linalg.norm(e[owner_arr == g])) for g in range(len(groups))])
     dof = len(b) - 12
-    cov = None
+    cov: Array | None = None
     if dof > 0:
-        cov = (float(e @ e) / dof) * np.linalg.inv(A.T @ A)
-        cov = 0.5 * (cov + cov.T)
+        raw = (float(e @ e) / dof) * np.linalg.inv(A.T @ A)
+        cov = np.asarray(0.5 * (raw + raw.T), dtype=float)
     return Registration(
         pose=T,
         rms=float(np.sqrt(np.mean(residuals**2))),

@@ -332,4 +332,4 @@ def feature_from_dict(kind: str, data: Mapping[str, Any]) -> Feature:
         raise InvalidGeometryError(
             f"unknown feature kind {kind!r}; use one of {sorted(FEATURE_TYPES)}"
         ) from None
-    return cls.from_dict(data)  # type: ignore[no-any-return]
+    return cls.from_dict(data)
