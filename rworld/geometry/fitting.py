@@ -141,6 +141,16 @@ def perpendicular_basis(n: ArrayLike) -> tuple[Array, Array]:
     return u, v
 
 
+def _sumsq(r: Array) -> float:
+    """Σ rᵢ² of a 1-D array.
+
+    ``einsum`` (numpy's own loop), not BLAS ``r @ r`` / ``vdot``: on this project's
+    machines (OpenBLAS, 2 cores, busy) a threaded BLAS dot of 10⁵ values right after
+    other BLAS calls was measured at 8–11 ms, against 30 µs for ``einsum``.
+    """
+    return float(np.einsum("i,i->", r, r))
+
+
 def _points(points: ArrayLike | Sequence[ArrayLike], kind: str) -> Array:
     if isinstance(points, np.ndarray):
         P = np.asarray(points, dtype=float)
@@ -317,7 +327,7 @@ def _gauss_newton(
         When JᵀJ is singular at the start (parameters not determined by the points).
     """
     r, J = fun(state)
-    cost = float(r @ r)
+    cost = _sumsq(r)
     lam = 0.0
     W = np.diag(weights)
     Winv = np.diag(1.0 / weights)
@@ -348,7 +358,7 @@ def _gauss_newton(
             size = float(np.max(np.abs(W @ step)))
             trial = apply(state, step)
             r2, J2 = fun(trial)
-            cost2 = float(r2 @ r2)
+            cost2 = _sumsq(r2)
             if cost2 <= cost:
                 break
             if size < tolerance.FIT_STAGNATION_STEP:
@@ -483,7 +493,7 @@ def fit_plane(
     G[:3, 1] = u
     G[:3, 2] = v
     G[3] = [-1.0, -float(u @ c.centroid), -float(v @ c.centroid)]
-    cov = _covariance(H, float(residuals @ residuals), N - 3, G)
+    cov = _covariance(H, _sumsq(residuals), N - 3, G)
     return _result("plane", Plane(n, offset + rp), residuals, cov)
 
 
@@ -523,12 +533,12 @@ def fit_line(points: ArrayLike) -> FitResult:
     perp = c.centred - np.outer(t, d)
     residuals = np.linalg.norm(perp, axis=1)
     N = len(P)
-    stt = float(t @ t)
+    stt = _sumsq(t)
     # Parameters (shift u, shift v, tilt u, tilt v); Σt = 0 (centred) makes H diagonal.
     H = np.diag([float(N), float(N), stt, stt])
     G = np.zeros((6, 4))
     G[:3, 0], G[:3, 1], G[3:, 2], G[3:, 3] = u, v, u, v
-    cov = _covariance(H, float(residuals @ residuals), 2 * N - 4, G)
+    cov = _covariance(H, _sumsq(residuals), 2 * N - 4, G)
     return _result("line", Line(c.centroid, d), residuals, cov)
 
 
@@ -570,18 +580,17 @@ def _sphere_apply(state: tuple[Array, float], step: Array) -> tuple[Array, float
     return state[0] + step[:3], state[1] + float(step[3])
 
 
-def _algebraic_sphere(Q: Array) -> tuple[Array, float]:
+def _algebraic_sphere(Q: Array, scatter: Array | None = None) -> tuple[Array, float]:
     """Linear (Kåsa) start: |q|² = 2 q·c + k, r² = k + |c|²; biased on caps.
 
-    Solved from its 4×4 normal equations: the data are centred, so they are well
-    conditioned, and this is only the start of the geometric iteration.
+    Solved from its 4×4 normal equations: the data are centred (Σq = 0, so the
+    system is block diagonal up to round-off and well conditioned), and this is only
+    the start of the geometric iteration. ``scatter`` = QᵀQ when already known.
     """
     N = len(Q)
     b = np.einsum("ij,ij->i", Q, Q)
-    sq = np.ones(N) @ Q
-    A = np.empty((4, 4))
-    A[:3, :3] = 4.0 * (Q.T @ Q)
-    A[:3, 3] = A[3, :3] = 2.0 * sq
+    A = np.zeros((4, 4))
+    A[:3, :3] = 4.0 * (Q.T @ Q if scatter is None else scatter)
     A[3, 3] = N
     rhs = np.append(2.0 * (b @ Q), b.sum())
     x = np.linalg.solve(A, rhs)
@@ -591,12 +600,42 @@ def _algebraic_sphere(Q: Array) -> tuple[Array, float]:
     return center, radius
 
 
+def _cholesky_solve(H: Array, g: Array) -> list[float] | None:
+    """Solve the small SPD system H x = g by Cholesky in plain Python floats.
+
+    For the 4×4 normal matrix of the sphere this is several times faster than a
+    LAPACK call through numpy (whose overhead dominates at this size) and as
+    accurate (Cholesky is backward stable on SPD matrices). None when H is not
+    numerically positive definite (the caller falls back to the damped solver).
+    """
+    A = H.tolist()
+    b = g.tolist()
+    n = len(b)
+    L = [[0.0] * n for _ in range(n)]
+    for i in range(n):
+        for j in range(i + 1):
+            acc = A[i][j] - sum(L[i][k] * L[j][k] for k in range(j))
+            if i == j:
+                if acc <= 0.0:
+                    return None
+                L[i][i] = acc**0.5
+            else:
+                L[i][j] = acc / L[j][j]
+    y = [0.0] * n
+    for i in range(n):
+        y[i] = (b[i] - sum(L[i][k] * y[k] for k in range(i))) / L[i][i]
+    x = [0.0] * n
+    for i in reversed(range(n)):
+        x[i] = (y[i] - sum(L[k][i] * x[k] for k in range(i + 1, n))) / L[i][i]
+    return x
+
+
 def _sphere_gauss_newton(
     Q: Array, center: Array, radius: float, scale: float
 ) -> tuple[tuple[Array, float], Array, Array, int] | None:
     """Plain Gauss–Newton for the sphere with JᵀJ and Jᵀr formed from sums.
 
-    J = [−e, −1] with e the unit vectors from the centre (never materialised).
+    J = [−e, −1] with e the unit vectors from the centre (never materialised as J).
     Stops when the step is below ``FIT_STEP`` (relative to ``scale``) or the next
     step, predicted from the last two (``size² / previous``, which bounds both the
     quadratic and the fast linear convergence of GN on small residuals), is.
@@ -608,28 +647,29 @@ def _sphere_gauss_newton(
     prev_cost = np.inf
     prev_size = np.inf
     done = False
+    H = np.empty((4, 4))
+    H[3, 3] = N
+    g = np.empty(4)
     for iteration in range(1, tolerance.FIT_MAX_ITERATIONS + 1):
         D = Q - center
         dist = np.sqrt(np.einsum("ij,ij->i", D, D))
         r = dist - radius
-        cost = float(r @ r)
+        cost = _sumsq(r)
         if cost > prev_cost * (1.0 + tolerance.FIT_COST_ROUNDOFF):
             return None
         E = D / dist[:, None]
-        H = np.empty((4, 4))
         H[:3, :3] = E.T @ E
         H[:3, 3] = H[3, :3] = ones @ E
-        H[3, 3] = N
         if done:
-            return (center, radius), r, H, iteration - 1
-        g = np.append(r @ E, r.sum())  # = −Jᵀr
-        try:
-            step = np.linalg.solve(H, g)
-        except np.linalg.LinAlgError:
+            return (center, radius), r, H.copy(), iteration - 1
+        g[:3] = r @ E  # g = −Jᵀr
+        g[3] = r.sum()
+        step = _cholesky_solve(H, g)
+        if step is None:
             return None
-        size = float(np.max(np.abs(step))) / scale
-        center = center + step[:3]
-        radius = radius + float(step[3])
+        size = max(abs(x) for x in step) / scale
+        center = center + np.array(step[:3])
+        radius = radius + step[3]
         done = size < tolerance.FIT_STEP or (
             iteration >= 2
             and size < tolerance.FIT_STAGNATION_STEP
@@ -664,7 +704,8 @@ def fit_sphere(
     c = _centre(P, "sphere")
     _check_not_collinear(c, "sphere")
     _check_not_coplanar(c, "sphere")
-    center0, radius0 = _algebraic_sphere(c.centred)
+    scatter = (c.eigenvectors * c.eigenvalues) @ c.eigenvectors.T
+    center0, radius0 = _algebraic_sphere(c.centred, scatter)
     weights = np.full(4, 1.0 / c.scale)
     fast = _sphere_gauss_newton(c.centred, center0, radius0, c.scale)
     if fast is not None:
@@ -675,7 +716,7 @@ def fit_sphere(
         )
         H = J.T @ J
     _check_determined(H, weights, "sphere")
-    cov = _covariance(H, float(r @ r), len(P) - 4, np.eye(4), weights)
+    cov = _covariance(H, _sumsq(r), len(P) - 4, np.eye(4), weights)
     surface = _compensated_radius(radius, rp, material, "sphere")
     return _result("sphere", Sphere(c.centroid + center, surface), r, cov, it)
 
@@ -781,7 +822,7 @@ def fit_circle(
     G[:3, :3] = np.eye(3)
     G[3:6, 3], G[3:6, 4] = u, v
     G[6, 5] = 1.0
-    cov = _covariance(H, float(r @ r), N - 6, G, weights)
+    cov = _covariance(H, _sumsq(r), N - 6, G, weights)
     surface = _compensated_radius(radius, rp, material, "circle")
     return _result("circle", Circle(c.centroid + center, n, surface), residuals, cov, it)
 
@@ -921,7 +962,7 @@ def fit_cylinder(
         except (NotConvergedError, DegenerateGeometryError, np.linalg.LinAlgError) as exc:
             errors.append(exc)
             continue
-        cost = float(r @ r)
+        cost = _sumsq(r)
         if best is None or cost < best[0]:
             best = (cost, (state, r, J, it))
     if best is None:
@@ -945,7 +986,7 @@ def fit_cylinder(
     if float(a @ (P[-1] - P[0])) < 0.0:
         a = -a
         G[3:6] *= -1.0
-    cov = _covariance(H, float(r @ r), len(P) - 5, G, weights)
+    cov = _covariance(H, _sumsq(r), len(P) - 5, G, weights)
     surface = _compensated_radius(radius, rp, material, "cylinder")
     return _result("cylinder", Cylinder(c.centroid + x0, a, surface), r, cov, it)
 

@@ -3,11 +3,11 @@
 from __future__ import annotations
 
 import numpy as np
-from hypothesis import given, settings
+from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 from scipy.spatial.transform import Rotation
 
-from rworld.calibration.register import register_features
+from rworld.calibration.register import intersection_points, register_features
 from rworld.geometry.features import Line, Plane, Point
 
 seeds = st.integers(min_value=0, max_value=2**32 - 1)
@@ -69,6 +69,10 @@ def test_unoriented_registration_ignores_signs(seed: int, counts, flip: bool) ->
         if flip and not isinstance(m, Point):
             m = m.flipped()
         pairs.append((f, m))
+    # random lines may run too near parallel to a plane or each other (sine < 1e-2) for
+    # an intersection to be formed; such draws cannot give 3 points and are skipped
+    Pn, _, _ = intersection_points(pairs)
+    assume(len(Pn) >= 3 and np.linalg.svd(Pn - Pn.mean(axis=0), compute_uv=False)[1] > 1e-3)
     reg = register_features(pairs, oriented=False)
     np.testing.assert_allclose(reg.pose, T, atol=1e-8)
     assert reg.orthogonality_error < 1e-12
