@@ -141,6 +141,50 @@ def perpendicular_basis(n: ArrayLike) -> tuple[Array, Array]:
     return u, v
 
 
+#: Rows per block for products of tall (N, k) arrays. Large single BLAS calls on
+#: tall-skinny data are multithreaded by OpenBLAS, and on this project's small busy
+#: machines that was measured 5–7× slower (10⁶×3 matrix–vector: 8 ms in one call,
+#: 1.1–1.4 ms in blocks of 2¹⁶ rows, each of which BLAS runs on one thread).
+_BLOCK = 1 << 16
+
+
+def _rows_times(A: Array, B: Array) -> Array:
+    """A @ B for tall A (N, k), computed block by block of rows."""
+    if len(A) <= _BLOCK:
+        return A @ B
+    out = np.empty((len(A), *B.shape[1:]))
+    for i in range(0, len(A), _BLOCK):
+        out[i : i + _BLOCK] = A[i : i + _BLOCK] @ B
+    return out
+
+
+def _gram(A: Array) -> Array:
+    """AᵀA (k, k) for tall A (N, k), accumulated block by block."""
+    if len(A) <= _BLOCK:
+        return A.T @ A
+    out = np.zeros((A.shape[1], A.shape[1]))
+    for i in range(0, len(A), _BLOCK):
+        blk = A[i : i + _BLOCK]
+        out += blk.T @ blk
+    return out
+
+
+def _t_times(A: Array, y: Array) -> Array:
+    """Aᵀy (k,) or (k, m) for tall A (N, k) and y (N,) or (N, m), block by block."""
+    if len(A) <= _BLOCK:
+        return A.T @ y
+    out = np.zeros((A.shape[1], *y.shape[1:]))
+    for i in range(0, len(A), _BLOCK):
+        out += A[i : i + _BLOCK].T @ y[i : i + _BLOCK]
+    return out
+
+
+def _column_means(P: Array) -> Array:
+    """The mean of the rows of P (N, 3), by blocked BLAS products (no axis-0 ``mean``)."""
+    N = len(P)
+    return _t_times(P, np.full(N, 1.0 / N))
+
+
 def _sumsq(r: Array) -> float:
     """Σ rᵢ² of a 1-D array.
 
@@ -187,11 +231,6 @@ class _Centred:
         return self.Q
 
 
-#: Rows per block when the scatter of a large point set is accumulated without
-#: materialising the centred copy (a block of 3 × 2¹⁶ floats stays in cache).
-_SCATTER_BLOCK = 1 << 16
-
-
 def _centre(P: Array, kind: str, keep_q: bool = True) -> _Centred:
     """Centre the points; the scatter is formed from centred data (no cancellation).
 
@@ -202,19 +241,19 @@ def _centre(P: Array, kind: str, keep_q: bool = True) -> _Centred:
     is not kept (the plane fit needs only the scatter).
     """
     N = len(P)
-    centroid = np.full(N, 1.0 / N) @ P
-    if keep_q or N <= _SCATTER_BLOCK:
+    centroid = _column_means(P)
+    if keep_q or N <= _BLOCK:
         Q = P - centroid
-        m = np.full(N, 1.0 / N) @ Q  # round-off of the first mean
-        S = Q.T @ Q - N * np.outer(m, m)
+        m = _column_means(Q)  # round-off of the first mean
+        S = _gram(Q) - N * np.outer(m, m)
         if keep_q and np.any(m != 0.0):
             Q = Q - m
     else:
         S = np.zeros((3, 3))
         total = np.zeros(3)
-        ones = np.ones(_SCATTER_BLOCK)
-        for i in range(0, N, _SCATTER_BLOCK):
-            B = P[i : i + _SCATTER_BLOCK] - centroid
+        ones = np.ones(_BLOCK)
+        for i in range(0, N, _BLOCK):
+            B = P[i : i + _BLOCK] - centroid
             S += B.T @ B
             total += ones[: len(B)] @ B
         m = total / N
@@ -334,9 +373,9 @@ def _gauss_newton(
     prev_size = 1.0  # relative units: the first prediction assumes quadratic convergence
     for iteration in range(1, tolerance.FIT_MAX_ITERATIONS + 1):
         # Solve in relative units (columns scaled) so the system is well conditioned.
-        Js = J @ Winv
-        H = Js.T @ Js
-        g = Js.T @ r
+        Js = J * (1.0 / weights)
+        H = _gram(Js)
+        g = _t_times(Js, r)
         while True:
             A = H + lam * np.diag(np.diag(H))
             try:
@@ -483,7 +522,7 @@ def fit_plane(
     offset = -float(n @ c.centroid)
     # n·p + c straight from the raw points: one BLAS pass, no centred copy; the
     # cancellation costs about eps·|p| (2e-14 m at 100 m from the origin).
-    residuals = P @ n
+    residuals = _rows_times(P, n)
     residuals += offset
     # Minimal parametrisation: (shift along n at the centroid, tilt toward u, tilt toward v).
     u, v = c.eigenvectors[:, 2], c.eigenvectors[:, 1]
@@ -529,7 +568,7 @@ def fit_line(points: ArrayLike) -> FitResult:
     if along < 0.0:
         d = -d
     u, v = c.eigenvectors[:, 1], c.eigenvectors[:, 0]
-    t = c.centred @ d
+    t = _rows_times(c.centred, d)
     perp = c.centred - np.outer(t, d)
     residuals = np.linalg.norm(perp, axis=1)
     N = len(P)
@@ -592,7 +631,7 @@ def _algebraic_sphere(Q: Array, scatter: Array | None = None) -> tuple[Array, fl
     A = np.zeros((4, 4))
     A[:3, :3] = 4.0 * (Q.T @ Q if scatter is None else scatter)
     A[3, 3] = N
-    rhs = np.append(2.0 * (b @ Q), b.sum())
+    rhs = np.append(2.0 * _t_times(Q, b), b.sum())
     x = np.linalg.solve(A, rhs)
     r2 = x[3] + x[:3] @ x[:3]
     center = x[:3]
@@ -658,11 +697,11 @@ def _sphere_gauss_newton(
         if cost > prev_cost * (1.0 + tolerance.FIT_COST_ROUNDOFF):
             return None
         E = D / dist[:, None]
-        H[:3, :3] = E.T @ E
-        H[:3, 3] = H[3, :3] = ones @ E
+        H[:3, :3] = _gram(E)
+        H[:3, 3] = H[3, :3] = _t_times(E, ones)
         if done:
             return (center, radius), r, H.copy(), iteration - 1
-        g[:3] = r @ E  # g = −Jᵀr
+        g[:3] = _t_times(E, r)  # g = −Jᵀr
         g[3] = r.sum()
         step = _cholesky_solve(H, g)
         if step is None:
@@ -714,7 +753,7 @@ def fit_sphere(
         (center, radius), r, J, it = _gauss_newton(
             _sphere_fun(c.centred), _sphere_apply, (center0, radius0), weights, "sphere"
         )
-        H = J.T @ J
+        H = _gram(J)
     _check_determined(H, weights, "sphere")
     cov = _covariance(H, _sumsq(r), len(P) - 4, np.eye(4), weights)
     surface = _compensated_radius(radius, rp, material, "sphere")
@@ -740,11 +779,12 @@ def _circle_fun(Q: Array) -> Callable[[tuple[Array, Array, float]], tuple[Array,
         center, n, radius = state
         u, v = perpendicular_basis(n)
         D = Q - center
-        h = D @ n
+        h = _rows_times(D, n)
         W = D - np.outer(h, n)
         rho = np.sqrt(np.einsum("ij,ij->i", W, W))
         E = W / rho[:, None]
-        du, dv = D @ u, D @ v
+        L = _rows_times(D, np.column_stack([u, v]))
+        du, dv = L[:, 0], L[:, 1]
         r = np.concatenate([h, rho - radius])
         J = np.zeros((2 * n_pts, 6))
         # h = n·(q − c): d/dc = −n, d/dtilt_u = (q − c)·u, d/dtilt_v = (q − c)·v
@@ -807,13 +847,14 @@ def fit_circle(
     if float(turn @ n0) < 0.0:
         n0 = -n0
     u0, v0 = perpendicular_basis(n0)
-    a, b, radius0 = _kasa_2d(c.centred @ u0, c.centred @ v0)
+    L = _rows_times(c.centred, np.column_stack([u0, v0]))
+    a, b, radius0 = _kasa_2d(L[:, 0], L[:, 1])
     start = (a * u0 + b * v0, n0, radius0)
     weights = np.array([1.0 / c.scale] * 3 + [1.0, 1.0, 1.0 / c.scale])
     (center, n, radius), r, J, it = _gauss_newton(
         _circle_fun(c.centred), _circle_apply, start, weights, "circle"
     )
-    H = J.T @ J
+    H = _gram(J)
     _check_determined(H, weights, "circle")
     N = len(P)
     residuals = np.hypot(r[:N], r[N:])
@@ -835,7 +876,8 @@ def _cylinder_fun(Q: Array) -> Callable[[tuple[Array, Array, float]], tuple[Arra
         x0, a, radius = state
         u, v = perpendicular_basis(a)
         D = Q - x0
-        qu, qv, qa = D @ u, D @ v, D @ a
+        L = _rows_times(D, np.column_stack([u, v, a]))
+        qu, qv, qa = L[:, 0], L[:, 1], L[:, 2]
         rho = np.hypot(qu, qv)
         J = np.empty((len(Q), 5))
         J[:, 0] = -qu / rho
@@ -876,6 +918,10 @@ _CYLINDER_STARTS = 4
 #: The start search scores directions on at most this many points (evenly strided).
 _CYLINDER_SCORE_POINTS = 600
 
+#: The refined starts compete on at most this many points (evenly strided); only the
+#: winner is then refined on all points.
+_CYLINDER_SELECT_POINTS = 4000
+
 
 def _cylinder_starts(c: _Centred) -> list[tuple[Array, tuple[float, float, float]]]:
     """Start axes: the PCA axes and a hemisphere of directions, scored on a subsample.
@@ -883,8 +929,9 @@ def _cylinder_starts(c: _Centred) -> list[tuple[Array, tuple[float, float, float
     For each direction the points are projected onto the plane across it and a 2D
     Kåsa circle is fitted; the geometric cost Σ(ρ − r)² of that circle ranks the
     directions. The best ``_CYLINDER_STARTS`` (distinct by more than ~10°) are
-    returned with their circles computed on all points. Robust on partial arcs and on
-    few points scattered over a short, thick cylinder, where PCA alone misleads.
+    returned with their circles (fitted on the subsample: only a start). Robust on
+    partial arcs and on few points scattered over a short, thick cylinder, where PCA
+    alone misleads.
     """
     stride = max(1, len(c.centred) // _CYLINDER_SCORE_POINTS)
     Qs = c.centred[::stride]
@@ -910,7 +957,7 @@ def _cylinder_starts(c: _Centred) -> list[tuple[Array, tuple[float, float, float
     out = []
     for a in chosen:
         u, v = perpendicular_basis(a)
-        out.append((a, _kasa_2d(c.centred @ u, c.centred @ v)))
+        out.append((a, _kasa_2d(Qs @ u, Qs @ v)))
     return out
 
 
@@ -951,20 +998,33 @@ def fit_cylinder(
     c = _centre(P, "cylinder")
     _check_not_collinear(c, "cylinder")
     weights = np.array([1.0 / c.scale] * 2 + [1.0, 1.0, 1.0 / c.scale])
-    fun = _cylinder_fun(c.centred)
-    best: tuple[float, Any] | None = None
+    # The starts compete on a subsample (all points when there are few); the winners
+    # are then refined on all points, best first, until one converges.
+    stride = max(1, c.n // _CYLINDER_SELECT_POINTS)
+    sample_fun = _cylinder_fun(c.centred[::stride])
+    candidates: list[tuple[float, Any]] = []
     errors: list[Exception] = []
     for a0, (xa, xb, radius0) in _cylinder_starts(c):
         u0, v0 = perpendicular_basis(a0)
         start = (xa * u0 + xb * v0, a0, radius0)
         try:
-            state, r, J, it = _gauss_newton(fun, _cylinder_apply, start, weights, "cylinder")
+            state, r, J, it = _gauss_newton(sample_fun, _cylinder_apply, start, weights, "cylinder")
         except (NotConvergedError, DegenerateGeometryError, np.linalg.LinAlgError) as exc:
             errors.append(exc)
             continue
-        cost = _sumsq(r)
-        if best is None or cost < best[0]:
-            best = (cost, (state, r, J, it))
+        candidates.append((_sumsq(r), (state, r, J, it)))
+    candidates.sort(key=lambda item: item[0])
+    best: tuple[float, Any] | None = None
+    if stride == 1:
+        best = candidates[0] if candidates else None
+    else:
+        fun = _cylinder_fun(c.centred)
+        for _, (state, *_rest) in candidates:
+            try:
+                best = (0.0, _gauss_newton(fun, _cylinder_apply, state, weights, "cylinder"))
+                break
+            except (NotConvergedError, DegenerateGeometryError, np.linalg.LinAlgError) as exc:
+                errors.append(exc)
     if best is None:
         if errors and isinstance(errors[0], NotConvergedError):
             raise errors[0]
@@ -972,7 +1032,7 @@ def fit_cylinder(
             "the points do not determine a cylinder; probe more points around and along it"
         )
     (x0, a, radius), r, J, it = best[1]
-    H = J.T @ J
+    H = _gram(J)
     _check_determined(H, weights, "cylinder")
     # G maps the minimal parameters (in the basis the Jacobian was built in) to the
     # canonical (point, direction, radius); a flip of the direction flips its rows.
