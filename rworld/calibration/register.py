@@ -31,23 +31,29 @@ Degenerate or insufficient information is decided from singular values against
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from itertools import combinations
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
 from rworld.errors import DegenerateGeometryError, InvalidGeometryError, UnderdeterminedError
 from rworld.geometry import tolerance
-from rworld.geometry.features import Feature, Line, Plane, Point
+from rworld.geometry.features import Feature, Line, Plane, Point, feature_from_dict
 from rworld.geometry.fitting import perpendicular_basis
 from rworld.geometry.intersect import (
     line_line_closest_points,
     line_plane_intersection,
     three_planes_intersection,
 )
-from rworld.geometry.transforms import orthonormality_error
+from rworld.geometry.transforms import (
+    matrix_rows,
+    nearest_rotation,
+    orthonormality_error,
+    quaternion_from_rotation,
+)
 
 Array = NDArray[np.float64]
 
@@ -105,6 +111,43 @@ class Registration:
     oriented: bool
     n_pairs: int
     n_points: int = 0
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready body of ``POST /geometry/register``.
+
+        ``pose`` holds ``matrix`` (row-major 4×4 as computed), ``position`` and
+        ``quaternion`` ([x, y, z, w], w >= 0; for the unconstrained method that of the
+        nearest rotation, since the raw block is not one); then ``rms``,
+        ``residuals``, ``angular_residuals``, ``residual_labels``,
+        ``orthogonality_error``, ``covariance`` (+ ``covariance_parameters``),
+        ``method``, ``oriented``, ``n_pairs``, ``n_points``.
+        """
+        R = self.pose[:3, :3]
+        if self.method != "orthogonal":
+            R = nearest_rotation(R)
+        params = (
+            list(POSE_COVARIANCE_PARAMETERS)
+            if self.method == "orthogonal"
+            else [f"T{i}{j}" for i in range(3) for j in range(4)]
+        )
+        return {
+            "pose": {
+                "matrix": matrix_rows(self.pose),
+                "position": [float(x) for x in self.pose[:3, 3]],
+                "quaternion": [float(x) for x in quaternion_from_rotation(R)],
+            },
+            "rms": self.rms,
+            "residuals": [float(x) for x in self.residuals],
+            "angular_residuals": list(self.angular_residuals),
+            "residual_labels": list(self.residual_labels),
+            "orthogonality_error": self.orthogonality_error,
+            "covariance": None if self.covariance is None else self.covariance.tolist(),
+            "covariance_parameters": params,
+            "method": self.method,
+            "oriented": self.oriented,
+            "n_pairs": self.n_pairs,
+            "n_points": self.n_points,
+        }
 
 
 # --------------------------------------------------------------------------- helpers
@@ -620,6 +663,35 @@ def register_unconstrained(
         n_pairs=len(pairs),
         n_points=0 if oriented else len(groups),
     )
+
+
+def pairs_from_dicts(pairs: Sequence[Mapping[str, Any]]) -> list[tuple[Feature, Feature]]:
+    """(nominal, measured) features from the request body's ``pairs``.
+
+    Each item is ``{"kind": "plane" | "line" | "point", "nominal": {...},
+    "measured": {...}}`` with canonical geometry (API.md).
+
+    Raises
+    ------
+    InvalidGeometryError
+        A missing field, an unsupported kind or invalid geometry (with the pair index).
+    """
+    out = []
+    for i, item in enumerate(pairs):
+        if not isinstance(item, Mapping) or not {"kind", "nominal", "measured"} <= item.keys():
+            raise InvalidGeometryError(f"pair {i} needs 'kind', 'nominal' and 'measured'")
+        kind = item["kind"]
+        if kind not in ("plane", "line", "point"):
+            raise InvalidGeometryError(
+                f"pair {i}: frames are registered from planes, lines and points, not {kind!r}"
+            )
+        try:
+            nominal = feature_from_dict(kind, item["nominal"])
+            measured = feature_from_dict(kind, item["measured"])
+        except InvalidGeometryError as exc:
+            raise InvalidGeometryError(f"pair {i}: {exc.message}") from exc
+        out.append((nominal, measured))
+    return out
 
 
 def register_features(

@@ -123,6 +123,26 @@ class FitResult:
         """The canonical JSON geometry of the fitted feature (API.md)."""
         return self.feature.to_dict()
 
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready body of ``POST /geometry/fit``: geometry plus fit quality.
+
+        ``{<canonical geometry>, "kind", "residuals", "rms", "max_abs_residual",
+        "n_points", "iterations", "covariance" (nested lists or None),
+        "covariance_parameters"}``.
+        """
+        out = self.geometry()
+        out.update(
+            kind=self.kind,
+            residuals=[float(x) for x in self.residuals],
+            rms=self.rms,
+            max_abs_residual=self.max_abs_residual,
+            n_points=self.n_points,
+            iterations=self.iterations,
+            covariance=None if self.covariance is None else self.covariance.tolist(),
+            covariance_parameters=list(self.covariance_parameters),
+        )
+        return out
+
 
 # --------------------------------------------------------------------------- helpers
 

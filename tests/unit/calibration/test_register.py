@@ -147,3 +147,29 @@ def test_unconstrained_loses_orthogonality_under_coefficient_errors() -> None:
     assert ortho.orthogonality_error < 1e-12
     assert np.linalg.det(ortho.pose[:3, :3]) == pytest.approx(1.0)
     assert free.orthogonality_error > 1e-6
+
+
+def test_pairs_from_dicts_and_json_body() -> None:
+    import json
+
+    from rworld.calibration.register import pairs_from_dicts
+
+    body = [
+        {"kind": f.kind, "nominal": f.to_dict(), "measured": f.transformed(T_TRUE).to_dict()}
+        for f in BOX[:3]
+    ]
+    reg = register_features(pairs_from_dicts(json.loads(json.dumps(body))))
+    out = json.loads(json.dumps(reg.to_dict()))
+    np.testing.assert_allclose(out["pose"]["matrix"], T_TRUE, atol=1e-12)
+    assert out["pose"]["quaternion"][3] >= 0
+    assert out["covariance_parameters"] == ["rot_x", "rot_y", "rot_z", "t_x", "t_y", "t_z"]
+    free = register_features(pairs_from_dicts(body), method="unconstrained").to_dict()
+    assert len(free["covariance_parameters"]) == 12
+    with pytest.raises(InvalidGeometryError, match="pair 0"):
+        pairs_from_dicts([{"kind": "circle", "nominal": {}, "measured": {}}])
+    with pytest.raises(InvalidGeometryError, match="pair 1"):
+        pairs_from_dicts([body[0], {"kind": "plane", "nominal": {"normal": [0, 0, 0]}}])
+    with pytest.raises(InvalidGeometryError, match="pair 0: plane normal"):
+        pairs_from_dicts(
+            [{"kind": "plane", "nominal": {"normal": [0, 0, 0], "offset": 0}, "measured": {}}]
+        )

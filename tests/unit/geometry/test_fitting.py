@@ -219,3 +219,13 @@ def test_covariance_matches_monte_carlo_for_a_sphere() -> None:
     empirical = np.cov(np.array(estimates).T)
     predicted = np.mean(covs, axis=0)
     np.testing.assert_allclose(np.sqrt(np.diag(predicted)), np.sqrt(np.diag(empirical)), rtol=0.2)
+
+
+def test_fit_result_json_body() -> None:
+    import json
+
+    fit = fit_feature("plane", _square(), outside_point=[0, 0, 1])
+    body = json.loads(json.dumps(fit.to_dict()))
+    assert body["kind"] == "plane" and body["n_points"] == 4
+    assert set(body) >= {"normal", "offset", "point", "residuals", "rms", "max_abs_residual"}
+    assert body["covariance_parameters"] == ["normal_x", "normal_y", "normal_z", "offset"]
