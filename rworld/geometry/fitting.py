@@ -883,7 +883,7 @@ def fit_circle(
     G[:3, :3] = np.eye(3)
     G[3:6, 3], G[3:6, 4] = u, v
     G[6, 5] = 1.0
-    cov = _covariance(H, _sumsq(r), N - 6, G, weights)
+    cov = _covariance(H, _sumsq(r), 2 * N - 6, G, weights)  # 2 residual components a point
     surface = _compensated_radius(radius, rp, material, "circle")
     return _result("circle", Circle(c.centroid + center, n, surface), residuals, cov, it)
 

@@ -229,3 +229,55 @@ def test_fit_result_json_body() -> None:
     assert body["kind"] == "plane" and body["n_points"] == 4
     assert set(body) >= {"normal", "offset", "point", "residuals", "rms", "max_abs_residual"}
     assert body["covariance_parameters"] == ["normal_x", "normal_y", "normal_z", "offset"]
+
+
+def test_covariance_matches_monte_carlo_for_a_circle() -> None:
+    rng = np.random.default_rng(RNG_SEED + 1)
+    n = np.array([0.0, 0.6, 0.8])
+    u, v = perpendicular_basis(n)
+    a = np.linspace(0, 2 * np.pi / 3, 60)
+    base = 0.04 * (np.outer(np.cos(a), u) + np.outer(np.sin(a), v))
+    estimates, covs = [], []
+    for _ in range(200):
+        fit = fit_circle(base + rng.normal(0, 1e-5, base.shape))
+        f = fit.feature
+        estimates.append(np.concatenate([f.center, f.normal, [f.radius]]))
+        covs.append(fit.covariance)
+    empirical = np.cov(np.array(estimates).T)
+    predicted = np.mean(covs, axis=0)
+    np.testing.assert_allclose(np.sqrt(np.diag(predicted)), np.sqrt(np.diag(empirical)), rtol=0.25)
+
+
+@pytest.mark.parametrize("kind", ["plane", "line", "cylinder"])
+def test_covariance_matches_monte_carlo(kind: str) -> None:
+    rng = np.random.default_rng(RNG_SEED + 2)
+    d = np.array([0.48, 0.6, 0.64])
+    u, v = perpendicular_basis(d)
+    m = 120
+    s, t = rng.uniform(-0.05, 0.05, (2, m))
+    if kind == "plane":
+        base = 10.0 + np.outer(s, u) + np.outer(t, v)
+    elif kind == "line":
+        base = 10.0 + np.outer(np.sort(s), d)
+    else:
+        a = rng.uniform(0, np.pi, m)
+        base = np.outer(s, d) + 0.02 * (np.outer(np.cos(a), u) + np.outer(np.sin(a), v))
+    estimates, covs = [], []
+    for _ in range(200):
+        fit = fit_feature(kind, base + rng.normal(0, 1e-5, base.shape))
+        g = fit.feature.to_dict()
+        if kind == "plane":
+            estimates.append(np.append(g["normal"], g["offset"]))
+        elif kind == "line":
+            estimates.append(np.concatenate([g["point"], g["direction"]]))
+        else:
+            estimates.append(np.concatenate([g["point"], g["direction"], [g["radius"]]]))
+        covs.append(fit.covariance)
+    empirical = np.cov(np.array(estimates).T)
+    predicted = np.mean(covs, axis=0)
+    if kind == "line":  # the centroid also moves along the line; compare across it
+        P = np.eye(3) - np.outer(d, d)
+        empirical[:3, :3] = P @ empirical[:3, :3] @ P
+    np.testing.assert_allclose(
+        np.sqrt(np.diag(predicted)), np.sqrt(np.diag(empirical)), rtol=0.25, atol=1e-12
+    )
