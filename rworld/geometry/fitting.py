@@ -689,19 +689,43 @@ def _cholesky_solve(H: Array, g: Array) -> list[float] | None:
     return x
 
 
+def _gram_columns(A: Array) -> Array:
+    """A Aᵀ (k, k) for wide A (k, N), accumulated by blocks of columns (see ``_BLOCK``)."""
+    if A.shape[1] <= _BLOCK:
+        return A @ A.T
+    out = np.zeros((len(A), len(A)))
+    for i in range(0, A.shape[1], _BLOCK):
+        blk = A[:, i : i + _BLOCK]
+        out += blk @ blk.T
+    return out
+
+
+def _columns_times(A: Array, y: Array) -> Array:
+    """A y (k,) for wide A (k, N) and y (N,), by blocks of columns."""
+    if A.shape[1] <= _BLOCK:
+        return A @ y
+    out = np.zeros(len(A))
+    for i in range(0, A.shape[1], _BLOCK):
+        out += A[:, i : i + _BLOCK] @ y[i : i + _BLOCK]
+    return out
+
+
 def _sphere_gauss_newton(
     Q: Array, center: Array, radius: float, scale: float
 ) -> tuple[tuple[Array, float], Array, Array, int] | None:
     """Plain Gauss–Newton for the sphere with JᵀJ and Jᵀr formed from sums.
 
     J = [−e, −1] with e the unit vectors from the centre (never materialised as J).
-    Stops when the step is below ``FIT_STEP`` (relative to ``scale``) or the next
-    step, predicted from the last two (``size² / previous``, which bounds both the
-    quadratic and the fast linear convergence of GN on small residuals), is.
-    Returns None when a step fails to lower the cost (the caller then runs the
-    damped solver), else ((centre, radius), r, JᵀJ, iterations).
+    The points are held as three contiguous coordinate rows (3, N), so every
+    elementwise operation runs over N values, not over rows of 3 (several times
+    faster at 10³ points). Stops when the step is below ``FIT_STEP`` (relative to
+    ``scale``) or the next step, predicted from the last two (``size² / previous``,
+    which bounds both the quadratic and the fast linear convergence of GN on small
+    residuals), is. Returns None when a step fails to lower the cost (the caller
+    then runs the damped solver), else ((centre, radius), r, JᵀJ, iterations).
     """
-    N = len(Q)
+    X = np.ascontiguousarray(Q.T)
+    N = X.shape[1]
     ones = np.ones(N)
     prev_cost = np.inf
     prev_size = np.inf
@@ -710,18 +734,18 @@ def _sphere_gauss_newton(
     H[3, 3] = N
     g = np.empty(4)
     for iteration in range(1, tolerance.FIT_MAX_ITERATIONS + 1):
-        D = Q - center
-        dist = np.sqrt(np.einsum("ij,ij->i", D, D))
+        D = X - center[:, None]
+        dist = np.sqrt(np.einsum("ij,ij->j", D, D))
         r = dist - radius
         cost = _sumsq(r)
         if cost > prev_cost * (1.0 + tolerance.FIT_COST_ROUNDOFF):
             return None
-        E = D / dist[:, None]
-        H[:3, :3] = _gram(E)
-        H[:3, 3] = H[3, :3] = _t_times(E, ones)
+        D /= dist  # the unit vectors e, in place
+        H[:3, :3] = _gram_columns(D)
+        H[:3, 3] = H[3, :3] = _columns_times(D, ones)
         if done:
             return (center, radius), r, H.copy(), iteration - 1
-        g[:3] = _t_times(E, r)  # g = −Jᵀr
+        g[:3] = _columns_times(D, r)  # g = −Jᵀr
         g[3] = r.sum()
         step = _cholesky_solve(H, g)
         if step is None:
