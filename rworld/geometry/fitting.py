@@ -355,8 +355,8 @@ def _result(
         kind=kind,
         feature=feature,
         residuals=r,
-        rms=float(np.sqrt(np.mean(r * r))),
-        max_abs_residual=float(np.max(np.abs(r))),
+        rms=float(np.sqrt(_sumsq(r) / len(r))),
+        max_abs_residual=float(max(r.max(), -r.min())),
         n_points=len(r),
         covariance=covariance,
         covariance_parameters=COVARIANCE_PARAMETERS[kind],
@@ -418,7 +418,7 @@ def _gauss_newton(
             trial = apply(state, step)
             r2, J2 = fun(trial)
             cost2 = _sumsq(r2)
-            if cost2 <= cost:
+            if cost2 <= cost * (1.0 + tolerance.FIT_COST_ROUNDOFF):  # equal to round-off
                 break
             if size < tolerance.FIT_STAGNATION_STEP:
                 return state, r, J, iteration
@@ -432,9 +432,12 @@ def _gauss_newton(
         # Converged: the step is below FIT_STEP; or it is small and either the cost no
         # longer moves (round-off floor) or the next step, predicted from the last two
         # (size² / previous: GN on small residuals converges at least that fast), is.
-        if size < tolerance.FIT_STEP or (
-            size < tolerance.FIT_STAGNATION_STEP
-            and (decrease <= 1e-12 * cost or size * size / prev_size < tolerance.FIT_STEP)
+        if (
+            size < tolerance.FIT_STEP
+            or (size < tolerance.FIT_STAGNATION_STEP and decrease <= 1e-12 * cost)
+            or (
+                size < tolerance.FIT_PREDICTED_STEP and size * size / prev_size < tolerance.FIT_STEP
+            )
         ):
             return state, r, J, iteration
         prev_size = size
@@ -755,7 +758,7 @@ def _sphere_gauss_newton(
         radius = radius + step[3]
         done = size < tolerance.FIT_STEP or (
             iteration >= 2
-            and size < tolerance.FIT_STAGNATION_STEP
+            and size < tolerance.FIT_PREDICTED_STEP
             and size * size / prev_size < tolerance.FIT_STEP
         )
         prev_cost, prev_size = cost, size

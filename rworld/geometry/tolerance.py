@@ -71,3 +71,10 @@ INTERSECTING_LINES_DISTANCE = 1e-9
 #: squares near its minimum is computed to about N·eps relative; 1e-12 covers N = 10⁴·⁵
 #: with margin and is far below any real increase of a diverging step.
 FIT_COST_ROUNDOFF = 1e-12
+
+#: A step below this (relative to the data scale) ends an iterative fit early when the
+#: next step, predicted from the last two as size²/previous, is below FIT_STEP. The
+#: prediction can be optimistic where Gauss–Newton turns from quadratic to linear
+#: convergence, so it is trusted only for steps this small: the remaining error is then
+#: below ~1e-11 of the scale even at a slow linear rate (0.3 pm on a 30 mm feature).
+FIT_PREDICTED_STEP = 1e-11
