@@ -94,8 +94,10 @@ class FitResult:
         The fitted feature, probe-radius compensated, in the frame of the points.
     residuals : ndarray, shape (N,)
         One per fitted point, in the order given, metres: signed along the normal for
-        a plane; |p − c| − r (positive outside, r the probe-centre radius) for a sphere
-        and a cylinder; the unsigned distance in space for a line, a circle and a point.
+        a plane; |p − c| − r for a sphere and (distance to the axis) − r for a cylinder,
+        positive outside, r the fitted probe-centre radius (so the residuals do not
+        depend on the probe-radius compensation); the unsigned distance in space for a
+        line, a circle and a point (to the mean).
     rms, max_abs_residual : float
         sqrt(mean(r²)) and max |r| (m).
     n_points : int
