@@ -964,6 +964,14 @@ _CYLINDER_DIRECTIONS = _fibonacci_hemisphere(60)
 #: Starts refined by Gauss-Newton (the best by the cost of their projected 2D circle).
 _CYLINDER_STARTS = 4
 
+#: ... and for at most _CYLINDER_FEW_POINTS points, where many cylinders pass near
+#: the points and local minima abound. Measured on random noise-free sets: with 4
+#: starts 5 of 300 sets of 6-11 points ended in a wrong minimum; with 12, a 6-point
+#: set found by Hypothesis still did; with 24, none of 1,000 sets of 6-8 points
+#: (about 50 ms a fit at that size).
+_CYLINDER_STARTS_FEW = 24
+_CYLINDER_FEW_POINTS = 20
+
 #: The start search scores directions on at most this many points (evenly strided).
 _CYLINDER_SCORE_POINTS = 600
 
@@ -998,10 +1006,11 @@ def _cylinder_starts(c: _Centred) -> list[tuple[Array, tuple[float, float, float
                 scored.append((cost, a))
     scored.sort(key=lambda item: item[0])
     chosen: list[Array] = []
+    wanted = _CYLINDER_STARTS_FEW if c.n <= _CYLINDER_FEW_POINTS else _CYLINDER_STARTS
     for _, a in scored:
         if all(abs(float(a @ b)) < 0.985 for b in chosen):
             chosen.append(a)
-        if len(chosen) == _CYLINDER_STARTS:
+        if len(chosen) == wanted:
             break
     out = []
     for a in chosen:
@@ -1017,11 +1026,12 @@ def fit_cylinder(
 
     Starts: the three PCA axes and 60 directions spread over a hemisphere, each
     scored by the cost of a 2D Kåsa circle of the points projected along it (on a
-    subsample); the four best distinct directions are refined by Gauss–Newton/LM over
-    (axis shift 2, axis tilt 2, radius) and the converged fit with the smallest sum
-    of squares is returned. This finds the axis of long cylinders, short rings,
-    partial arcs and a few points scattered on a thick cylinder, where PCA alone
-    misleads.
+    subsample); the four best distinct directions (24 for 20 points or fewer) are
+    refined by Gauss–Newton/LM over (axis shift 2, axis tilt 2, radius) on a
+    subsample of at most 4,000 points, and the winner is refined on all points. This
+    finds the axis of long cylinders, short rings, partial arcs and a few points
+    scattered on a thick cylinder, where PCA alone misleads. It is a multi-start
+    search, not a proof of the global minimum: see the module notes.
 
     Parameters
     ----------
