@@ -657,41 +657,40 @@ def _algebraic_sphere(Q: Array, scatter: Array | None = None) -> tuple[Array, fl
     A[:3, :3] = 4.0 * (Q.T @ Q if scatter is None else scatter)
     A[3, 3] = N
     rhs = np.append(2.0 * _t_times(Q, b), b.sum())
-    x = np.linalg.solve(A, rhs)
+    fast = _sphere_step(A, rhs)
+    x = np.array(fast) if fast is not None else np.linalg.solve(A, rhs)
     r2 = x[3] + x[:3] @ x[:3]
     center = x[:3]
     radius = float(np.sqrt(r2)) if r2 > 0 else float(np.mean(np.linalg.norm(Q - center, axis=1)))
     return center, radius
 
 
-def _cholesky_solve(H: Array, g: Array) -> list[float] | None:
-    """Solve the small SPD system H x = g by Cholesky in plain Python floats.
+def _sphere_step(H: Array, g: Array) -> list[float] | None:
+    """Solve the sphere's 4×4 normal equations by eliminating the radius.
 
-    For the 4×4 normal matrix of the sphere this is several times faster than a
-    LAPACK call through numpy (whose overhead dominates at this size) and as
-    accurate (Cholesky is backward stable on SPD matrices). None when H is not
-    numerically positive definite (the caller falls back to the damped solver).
+    H = [[A, s], [sᵀ, N]]: the Schur complement A − s sᵀ/N (3×3, symmetric positive
+    definite) is solved by its adjugate in plain floats, then the radius step
+    follows. Cheaper than a LAPACK call through numpy at this size; None when the
+    complement is not positive definite (the caller falls back).
     """
-    A = H.tolist()
-    b = g.tolist()
-    n = len(b)
-    L = [[0.0] * n for _ in range(n)]
-    for i in range(n):
-        for j in range(i + 1):
-            acc = A[i][j] - sum(L[i][k] * L[j][k] for k in range(j))
-            if i == j:
-                if acc <= 0.0:
-                    return None
-                L[i][i] = acc**0.5
-            else:
-                L[i][j] = acc / L[j][j]
-    y = [0.0] * n
-    for i in range(n):
-        y[i] = (b[i] - sum(L[i][k] * y[k] for k in range(i))) / L[i][i]
-    x = [0.0] * n
-    for i in reversed(range(n)):
-        x[i] = (y[i] - sum(L[k][i] * x[k] for k in range(i + 1, n))) / L[i][i]
-    return x
+    (a00, a01, a02, s0), (_, a11, a12, s1), (_, _, a22, s2), (_, _, _, n) = H.tolist()
+    g0, g1, g2, g3 = g.tolist()
+    b00, b01, b02 = a00 - s0 * s0 / n, a01 - s0 * s1 / n, a02 - s0 * s2 / n
+    b11, b12, b22 = a11 - s1 * s1 / n, a12 - s1 * s2 / n, a22 - s2 * s2 / n
+    h0, h1, h2 = g0 - s0 * g3 / n, g1 - s1 * g3 / n, g2 - s2 * g3 / n
+    c00 = b11 * b22 - b12 * b12
+    c01 = b02 * b12 - b01 * b22
+    c02 = b01 * b12 - b02 * b11
+    c11 = b00 * b22 - b02 * b02
+    c12 = b01 * b02 - b00 * b12
+    c22 = b00 * b11 - b01 * b01
+    det = b00 * c00 + b01 * c01 + b02 * c02
+    if not (b00 > 0.0 and c22 > 0.0 and det > 0.0):
+        return None
+    x0 = (c00 * h0 + c01 * h1 + c02 * h2) / det
+    x1 = (c01 * h0 + c11 * h1 + c12 * h2) / det
+    x2 = (c02 * h0 + c12 * h1 + c22 * h2) / det
+    return [x0, x1, x2, (g3 - s0 * x0 - s1 * x1 - s2 * x2) / n]
 
 
 def _gram_columns(A: Array) -> Array:
@@ -752,7 +751,7 @@ def _sphere_gauss_newton(
             return (center, radius), r, H.copy(), iteration - 1
         g[:3] = _columns_times(D, r)  # g = −Jᵀr
         g[3] = r.sum()
-        step = _cholesky_solve(H, g)
+        step = _sphere_step(H, g)
         if step is None:
             return None
         size = max(abs(x) for x in step) / scale
