@@ -10,7 +10,9 @@ object frame and its measured equation in the world frame (planes, lines, points
   solution 4.1.3.1 derives with Lagrange multipliers. The translation then solves the
   stacked linear equations (plane offsets, line perpendicular offsets, point
   positions) by SVD least squares (``numpy.linalg.lstsq``), never the normal equations
-  (4.1.3.2). Two lines are handled directly (two directions give R; their four
+  (4.1.3.2). In the rotation, unit normals and directions weigh 1 and centred
+  point positions their length in metres (a point set spread over 1 m counts about
+  as much as one plane). Two lines are handled directly (two directions give R; their four
   perpendicular equations give t), which is what the three planes of 4.1.4 encode.
 - **C1, without orientation** (``oriented=False``): intersection points are formed
   from the features (4.2: given points; closest points of two lines — both ends of

@@ -26,6 +26,15 @@ so it is rank-deficient along the unit-norm constraints).
 
 Points are probe-centre positions (N, 3) in metres in any one frame; the feature is
 returned in that frame.
+
+Notes
+-----
+The iterative fits find the least-squares minimum nearest their start. Spheres and
+circles start from an algebraic fit that is close on any arc or cap. Cylinders start
+from a multi-start search (:func:`fit_cylinder`); from very few points (6–9 on a
+cylinder's 5 parameters) it can, rarely, end in a wrong local minimum (none in 1,000
+random noise-free sets of 6–8 points, but Hypothesis found such sets): probe 10 or
+more points spread around and along a cylinder.
 """
 
 from __future__ import annotations
