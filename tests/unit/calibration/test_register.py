@@ -173,3 +173,35 @@ def test_pairs_from_dicts_and_json_body() -> None:
         pairs_from_dicts(
             [{"kind": "plane", "nominal": {"normal": [0, 0, 0], "offset": 0}, "measured": {}}]
         )
+
+
+def test_pose_covariance_is_of_the_right_size_monte_carlo() -> None:
+    """The 6×6 covariance (rotation vector, translation) against 400 noisy repeats.
+
+    The two-step estimator (rotation first) is not the joint least-squares one, so the
+    prediction is only expected within about a third; measured about 20 % low.
+    """
+    from scipy.spatial.transform import Rotation as Rot
+
+    rng = np.random.default_rng(0)
+    T = np.eye(4)
+    T[:3, :3] = Rot.random(random_state=1).as_matrix()
+    T[:3, 3] = [0.3, -0.2, 0.5]
+    planes = [Plane(rng.normal(size=3), rng.normal() * 0.1) for _ in range(6)]
+    estimates, covs = [], []
+    for _ in range(400):
+        pairs = []
+        for f in planes:
+            m = f.transformed(T)
+            pairs.append(
+                (f, Plane(m.normal + rng.normal(0, 1e-5, 3), m.offset + rng.normal(0, 1e-5)))
+            )
+        reg = register_features(pairs)
+        dR = reg.pose[:3, :3] @ T[:3, :3].T
+        estimates.append(
+            np.concatenate([Rot.from_matrix(dR).as_rotvec(), reg.pose[:3, 3] - T[:3, 3]])
+        )
+        covs.append(reg.covariance)
+    empirical = np.sqrt(np.diag(np.cov(np.array(estimates).T)))
+    predicted = np.sqrt(np.diag(np.mean(covs, axis=0)))
+    np.testing.assert_allclose(predicted, empirical, rtol=0.35)
