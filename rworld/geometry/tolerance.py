@@ -132,3 +132,48 @@ NEAR_REAL_RESIDUAL = 1e-6
 #: below max(this, ``OVERDETERMINED_FACTOR`` × the best residual found).
 OVERDETERMINED_ABSOLUTE = 1e-6
 OVERDETERMINED_FACTOR = 100.0
+
+#: Singular-value ratio (σ_k / σ_1 of the centred point cloud) below which fitted points
+#: count as collinear (plane, circle) or coplanar (sphere). Larger than DEGENERATE_RATIO
+#: because the scatter-matrix eigenvalues carry absolute round-off of about eps·λ1, so an
+#: exactly collinear set shows a ratio near sqrt(eps) ≈ 1.5e-8, not 0: 1e-7 means a
+#: spread across the line below 1e-7 of its length (100 nm over 1 m), which defines nothing.
+FIT_DEGENERATE_RATIO = 1e-7
+
+#: Points whose RMS spread about their centroid is below this (metres, relative to
+#: max(1, |centroid|)) are coincident: they define no direction at all.
+COINCIDENT_SPREAD = 1e-12
+
+#: When the iterative fit's trial step fails to lower the sum of squares and the step is
+#: below this (relative to the data scale), the fit sits on the round-off floor of the
+#: cost: it has converged as far as float64 allows (the step can no longer reach FIT_STEP).
+FIT_STAGNATION_STEP = 1e-9
+
+#: A plane's orientation point (outside_point) nearer to the plane than this (metres,
+#: relative to the data scale) cannot say which side is outside.
+ORIENTATION_DISTANCE = 1e-9
+
+#: Sine of the angle below which two directions count as parallel in an intersection
+#: (line-line, line-plane, plane-plane, three planes).
+PARALLEL_SINE = 1e-9
+
+#: Frames without orientation (C1) form an intersection point from nominal features only
+#: when their directions make at least this sine (≈ 0.57°): nearer to parallel, the point
+#: is far away and carries the measurement errors amplified by 1/sine.
+C1_MIN_SINE = 1e-2
+
+#: Two skew lines whose nominal closest distance is below this (metres) are treated as
+#: intersecting in C1 (one point, the midpoint); otherwise both closest points are used.
+INTERSECTING_LINES_DISTANCE = 1e-9
+
+#: Relative rise of a least-squares cost that is round-off, not divergence: the sum of N
+#: squares near its minimum is computed to about N·eps relative; 1e-12 covers N = 10⁴·⁵
+#: with margin and is far below any real increase of a diverging step.
+FIT_COST_ROUNDOFF = 1e-12
+
+#: A step below this (relative to the data scale) ends an iterative fit early when the
+#: next step, predicted from the last two as size²/previous, is below FIT_STEP. The
+#: prediction can be optimistic where Gauss–Newton turns from quadratic to linear
+#: convergence, so it is trusted only for steps this small: the remaining error is then
+#: below ~1e-11 of the scale even at a slow linear rate (0.3 pm on a 30 mm feature).
+FIT_PREDICTED_STEP = 1e-11

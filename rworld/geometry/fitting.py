@@ -1,0 +1,1176 @@
+"""Orthogonal (geometric, "Gaussian") least-squares fits of features to probed points.
+
+Every fit minimises the sum of squared *orthogonal* distances of the points to the
+feature, as metrology standards (ISO 10360-6) define it; no algebraic fit is ever
+returned as the answer.
+
+- plane and line: closed form (document 001, section 3): the plane passes through
+  the centroid with the normal along the eigenvector of the smallest eigenvalue of
+  the centred 3×3 scatter matrix; the line through the centroid along the largest.
+  The data are centred *before* the scatter is formed, so points 100 m from the
+  origin lose nothing to cancellation.
+- circle in 3D, sphere, cylinder: an algebraic or PCA start, then Gauss–Newton with
+  Levenberg–Marquardt damping on the true orthogonal distances, in centred
+  coordinates and a minimal local parametrisation, stopped when the step falls below
+  ``tolerance.FIT_STEP`` (relative to the data scale) or the cost sits on its
+  round-off floor. A small dedicated solver rather than ``scipy.optimize.least_squares``:
+  the Jacobians are analytic and tiny (≤ 6 columns), and scipy's per-call overhead
+  would dominate the 10³-point fits.
+- point: the mean of repeated probes.
+
+Every fit returns a :class:`FitResult`: the feature (canonical geometry of API.md),
+one residual per fitted point, rms, max |residual|, and the covariance of the
+canonical parameters estimated from the residuals (σ̂² (JᵀJ)⁻¹ with
+σ̂² = Σr²/(N − p), propagated from the minimal parametrisation to the canonical one,
+so it is rank-deficient along the unit-norm constraints).
+
+Points are probe-centre positions (N, 3) in metres in any one frame; the feature is
+returned in that frame.
+
+Notes
+-----
+The iterative fits find the least-squares minimum nearest their start. Spheres and
+circles start from an algebraic fit that is close on any arc or cap. Cylinders start
+from a multi-start search (:func:`fit_cylinder`); from very few points (6–9 on a
+cylinder's 5 parameters) it can, rarely, end in a wrong local minimum (none in 1,000
+random noise-free sets of 6–8 points, but Hypothesis found such sets): probe 10 or
+more points spread around and along a cylinder.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from rworld.errors import (
+    DegenerateGeometryError,
+    InvalidGeometryError,
+    NotConvergedError,
+    UnderdeterminedError,
+)
+from rworld.geometry import tolerance
+from rworld.geometry.features import Circle, Cylinder, Feature, Line, Plane, Point, Sphere
+from rworld.geometry.transforms import finite_array, stack_points
+
+Array = NDArray[np.float64]
+
+KINDS = ("plane", "line", "circle", "sphere", "cylinder", "point")
+MATERIALS = ("outside", "inside")
+
+#: Minimum number of points each kind needs.
+MIN_POINTS = {"plane": 3, "line": 2, "circle": 3, "sphere": 4, "cylinder": 5, "point": 1}
+
+#: Names of the canonical parameters the covariance refers to, in order.
+COVARIANCE_PARAMETERS: dict[str, tuple[str, ...]] = {
+    "plane": ("normal_x", "normal_y", "normal_z", "offset"),
+    "line": ("point_x", "point_y", "point_z", "direction_x", "direction_y", "direction_z"),
+    "circle": (
+        "center_x",
+        "center_y",
+        "center_z",
+        "normal_x",
+        "normal_y",
+        "normal_z",
+        "radius",
+    ),
+    "sphere": ("center_x", "center_y", "center_z", "radius"),
+    "cylinder": (
+        "point_x",
+        "point_y",
+        "point_z",
+        "direction_x",
+        "direction_y",
+        "direction_z",
+        "radius",
+    ),
+    "point": ("center_x", "center_y", "center_z"),
+}
+
+
+@dataclass(frozen=True, eq=False)
+class FitResult:
+    """The outcome of one fit.
+
+    Attributes
+    ----------
+    kind : str
+        ``plane``, ``line``, ``circle``, ``sphere``, ``cylinder`` or ``point``.
+    feature : Feature
+        The fitted feature, probe-radius compensated, in the frame of the points.
+    residuals : ndarray, shape (N,)
+        One per fitted point, in the order given, metres: signed along the normal for
+        a plane; |p − c| − r for a sphere and (distance to the axis) − r for a cylinder,
+        positive outside, r the fitted probe-centre radius (so the residuals do not
+        depend on the probe-radius compensation); the unsigned distance in space for a
+        line, a circle and a point (to the mean).
+    rms, max_abs_residual : float
+        sqrt(mean(r²)) and max |r| (m).
+    n_points : int
+        Number of fitted points (the orientation point of a plane is not fitted).
+    covariance : ndarray or None
+        Covariance of the canonical parameters named by ``covariance_parameters``
+        (m², m·1, 1), estimated from the residuals; ``None`` when N equals the
+        number of free parameters (no redundancy).
+    covariance_parameters : tuple of str
+    iterations : int
+        Gauss–Newton iterations (0 for the closed-form fits).
+    """
+
+    kind: str
+    feature: Feature
+    residuals: Array
+    rms: float
+    max_abs_residual: float
+    n_points: int
+    covariance: Array | None
+    covariance_parameters: tuple[str, ...]
+    iterations: int = 0
+
+    def geometry(self) -> dict[str, Any]:
+        """The canonical JSON geometry of the fitted feature (API.md)."""
+        return self.feature.to_dict()
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready body of ``POST /geometry/fit``: geometry plus fit quality.
+
+        ``{<canonical geometry>, "kind", "residuals", "rms", "max_abs_residual",
+        "n_points", "iterations", "covariance" (nested lists or None),
+        "covariance_parameters"}``.
+        """
+        out = self.geometry()
+        out.update(
+            kind=self.kind,
+            residuals=[float(x) for x in self.residuals],
+            rms=self.rms,
+            max_abs_residual=self.max_abs_residual,
+            n_points=self.n_points,
+            iterations=self.iterations,
+            covariance=None if self.covariance is None else self.covariance.tolist(),
+            covariance_parameters=list(self.covariance_parameters),
+        )
+        return out
+
+
+# --------------------------------------------------------------------------- helpers
+
+
+def perpendicular_basis(n: ArrayLike) -> tuple[Array, Array]:
+    """Two unit vectors (u, v) with (u, v, n) a right-handed orthonormal basis.
+
+    Deterministic: u is built from the coordinate axis least aligned with ``n``.
+    """
+    n = np.asarray(n, dtype=float)
+    e = np.zeros(3)
+    e[int(np.argmin(np.abs(n)))] = 1.0
+    u = np.cross(n, e)
+    u /= np.linalg.norm(u)
+    v = np.cross(n, u)
+    return u, v
+
+
+#: Rows per block for products of tall (N, k) arrays. Large single BLAS calls on
+#: tall-skinny data are multithreaded by OpenBLAS, and on this project's small busy
+#: machines that was measured 5–7× slower (10⁶×3 matrix–vector: 8 ms in one call,
+#: 1.1–1.4 ms in blocks of 2¹⁶ rows, each of which BLAS runs on one thread).
+_BLOCK = 1 << 16
+
+
+def _rows_times(A: Array, B: Array) -> Array:
+    """A @ B for tall A (N, k), computed block by block of rows."""
+    if len(A) <= _BLOCK:
+        return A @ B
+    out = np.empty((len(A), *B.shape[1:]))
+    for i in range(0, len(A), _BLOCK):
+        out[i : i + _BLOCK] = A[i : i + _BLOCK] @ B
+    return out
+
+
+def _gram(A: Array) -> Array:
+    """AᵀA (k, k) for tall A (N, k), accumulated block by block."""
+    if len(A) <= _BLOCK:
+        return A.T @ A
+    out = np.zeros((A.shape[1], A.shape[1]))
+    for i in range(0, len(A), _BLOCK):
+        blk = A[i : i + _BLOCK]
+        out += blk.T @ blk
+    return out
+
+
+def _t_times(A: Array, y: Array) -> Array:
+    """Aᵀy (k,) or (k, m) for tall A (N, k) and y (N,) or (N, m), block by block."""
+    if len(A) <= _BLOCK:
+        return A.T @ y
+    out = np.zeros((A.shape[1], *y.shape[1:]))
+    for i in range(0, len(A), _BLOCK):
+        out += A[i : i + _BLOCK].T @ y[i : i + _BLOCK]
+    return out
+
+
+def _column_means(P: Array) -> Array:
+    """The mean of the rows of P (N, 3), by blocked BLAS products (no axis-0 ``mean``)."""
+    N = len(P)
+    return _t_times(P, np.full(N, 1.0 / N))
+
+
+def _sumsq(r: Array) -> float:
+    """Σ rᵢ² of a 1-D array.
+
+    ``einsum`` (numpy's own loop), not BLAS ``r @ r`` / ``vdot``: on this project's
+    machines (OpenBLAS, 2 cores, busy) a threaded BLAS dot of 10⁵ values right after
+    other BLAS calls was measured at 8–11 ms, against 30 µs for ``einsum``.
+    """
+    return float(np.einsum("i,i->", r, r))
+
+
+def _points(points: ArrayLike | Sequence[ArrayLike], kind: str) -> Array:
+    if isinstance(points, np.ndarray):
+        P = np.asarray(points, dtype=float)
+        if P.ndim != 2 or P.shape[1] != 3:
+            raise InvalidGeometryError(f"points must have shape (N, 3), got {P.shape}")
+        if not np.all(np.isfinite(P)):
+            raise InvalidGeometryError("points contain NaN or infinite values; give finite numbers")
+    else:
+        P = stack_points(list(points))  # type: ignore[arg-type]
+    need = MIN_POINTS[kind]
+    if len(P) < need:
+        raise UnderdeterminedError(
+            f"a {kind} needs at least {need} points, got {len(P)}; probe more points"
+        )
+    return P
+
+
+@dataclass(frozen=True)
+class _Centred:
+    """Centred data: Q = P − centroid, the scatter QᵀQ and its eigen-decomposition."""
+
+    centroid: Array
+    Q: Array | None  # P − centroid, or None when the caller asked not to keep it
+    eigenvalues: Array  # ascending
+    eigenvectors: Array  # columns
+    scale: float  # RMS distance of the points to their centroid (m)
+    n: int
+
+    @property
+    def centred(self) -> Array:
+        """Q, shape (N, 3); only for fits that asked to keep it."""
+        if self.Q is None:
+            raise RuntimeError("the centred points were not kept (keep_q=False)")
+        return self.Q
+
+
+def _centre(P: Array, kind: str, keep_q: bool = True) -> _Centred:
+    """Centre the points; the scatter is formed from centred data (no cancellation).
+
+    The means are BLAS products with a weight vector (far faster than ``mean(axis=0)``
+    on (N, 3) data); the round-off m of the first mean is measured on the centred
+    data and folded back exactly (into the centroid and the scatter). With
+    ``keep_q=False`` the scatter is accumulated block by block and the centred copy
+    is not kept (the plane fit needs only the scatter).
+    """
+    N = len(P)
+    centroid = _column_means(P)
+    if keep_q or N <= _BLOCK:
+        Q = P - centroid
+        m = _column_means(Q)  # round-off of the first mean
+        S = _gram(Q) - N * np.outer(m, m)
+        if keep_q and np.any(m != 0.0):
+            Q = Q - m
+    else:
+        S = np.zeros((3, 3))
+        total = np.zeros(3)
+        ones = np.ones(_BLOCK)
+        for i in range(0, N, _BLOCK):
+            B = P[i : i + _BLOCK] - centroid
+            S += B.T @ B
+            total += ones[: len(B)] @ B
+        m = total / N
+        S -= N * np.outer(m, m)
+        Q = None
+    centroid = centroid + m
+    lam, V = np.linalg.eigh(S)
+    lam = np.clip(lam, 0.0, None)
+    scale = float(np.sqrt(lam.sum() / N))
+    if scale <= tolerance.COINCIDENT_SPREAD * max(1.0, float(np.linalg.norm(centroid))):
+        raise DegenerateGeometryError(
+            f"all {N} points coincide (spread {scale:.3g} m); a {kind} needs points "
+            "spread over the feature: probe at distinct places"
+        )
+    return _Centred(centroid, Q if keep_q else None, lam, V, scale, N)
+
+
+def _check_not_collinear(c: _Centred, kind: str) -> None:
+    ratio = float(np.sqrt(c.eigenvalues[1] / c.eigenvalues[2]))
+    if ratio < tolerance.FIT_DEGENERATE_RATIO:
+        raise DegenerateGeometryError(
+            f"{c.n} collinear points cannot define a {kind} (spread across the line is "
+            f"{ratio:.3g} of the spread along it); probe at least one point off the line"
+        )
+
+
+def _check_not_coplanar(c: _Centred, kind: str) -> None:
+    ratio = float(np.sqrt(c.eigenvalues[0] / c.eigenvalues[2]))
+    if ratio < tolerance.FIT_DEGENERATE_RATIO:
+        raise DegenerateGeometryError(
+            f"{c.n} coplanar points cannot define a {kind} (it is not unique through "
+            "a plane curve); probe at least one point off their plane"
+        )
+
+
+def _check_probe(probe_radius: float, material: str) -> float:
+    rp = float(probe_radius)
+    if not np.isfinite(rp) or rp < 0.0:
+        raise InvalidGeometryError(
+            f"probe_radius must be a finite number >= 0 (m), got {probe_radius}"
+        )
+    if material not in MATERIALS:
+        raise InvalidGeometryError(f"material must be 'outside' or 'inside', got {material!r}")
+    return rp
+
+
+def _compensated_radius(r: float, rp: float, material: str, kind: str) -> float:
+    """Surface radius from the probe-centre radius: toward the material by ``rp``."""
+    surface = r - rp if material == "outside" else r + rp
+    if surface <= 0.0:
+        raise InvalidGeometryError(
+            f"probe radius {rp} m is not smaller than the fitted probe-centre radius {r:.6g} m "
+            f"of the {kind}; with material 'outside' the probe must be smaller than the "
+            "feature (or the material is 'inside')"
+        )
+    return surface
+
+
+def _covariance(
+    H: Array, cost: float, n_dof: int, G: Array, weights: Array | None = None
+) -> Array | None:
+    """σ̂² G H⁻¹ Gᵀ with σ̂² = cost / n_dof; None without redundancy."""
+    if n_dof <= 0:
+        return None
+    if weights is None:
+        Hinv = np.linalg.inv(H)
+    else:  # invert the scaled (well-conditioned) matrix
+        W = np.diag(weights)
+        Hinv = W @ np.linalg.inv(W @ H @ W) @ W
+    cov = (cost / n_dof) * (G @ Hinv @ G.T)
+    return 0.5 * (cov + cov.T)
+
+
+def _result(
+    kind: str, feature: Feature, residuals: Array, covariance: Array | None, iterations: int = 0
+) -> FitResult:
+    r = np.asarray(residuals, dtype=float)
+    return FitResult(
+        kind=kind,
+        feature=feature,
+        residuals=r,
+        rms=float(np.sqrt(_sumsq(r) / len(r))),
+        max_abs_residual=float(max(r.max(), -r.min())),
+        n_points=len(r),
+        covariance=covariance,
+        covariance_parameters=COVARIANCE_PARAMETERS[kind],
+        iterations=iterations,
+    )
+
+
+def _gauss_newton(
+    fun: Callable[[Any], tuple[Array, Array]],
+    apply: Callable[[Any, Array], Any],
+    state: Any,
+    weights: Array,
+    kind: str,
+) -> tuple[Any, Array, Array, int]:
+    """Minimise |r|² by Gauss–Newton with Levenberg–Marquardt damping.
+
+    ``fun(state) -> (r (m,), J (m, p))``; ``apply(state, step (p,)) -> state``.
+    ``weights`` (p,) turn a step into relative units (1/scale for lengths, 1 for
+    angles). Converged when max |weights·step| < ``FIT_STEP``, or when a step below
+    ``FIT_STAGNATION_STEP`` no longer lowers the cost (round-off floor).
+
+    Raises
+    ------
+    NotConvergedError
+        After ``FIT_MAX_ITERATIONS`` or when damping cannot find a descent step.
+    DegenerateGeometryError
+        When JᵀJ is singular at the start (parameters not determined by the points).
+    """
+    r, J = fun(state)
+    cost = _sumsq(r)
+    lam = 0.0
+    W = np.diag(weights)
+    Winv = np.diag(1.0 / weights)
+    prev_size = 1.0  # relative units: the first prediction assumes quadratic convergence
+    for iteration in range(1, tolerance.FIT_MAX_ITERATIONS + 1):
+        # Solve in relative units (columns scaled) so the system is well conditioned.
+        Js = J * (1.0 / weights)
+        H = _gram(Js)
+        g = _t_times(Js, r)
+        while True:
+            A = H + lam * np.diag(np.diag(H))
+            try:
+                step = -(Winv @ np.linalg.solve(A, g))
+            except np.linalg.LinAlgError:
+                step = None
+            if step is None or not np.all(np.isfinite(step)):
+                if lam == 0.0 and iteration == 1:
+                    raise DegenerateGeometryError(
+                        f"the points do not determine a {kind} (singular normal matrix); "
+                        "probe more points spread over the feature"
+                    )
+                lam = 1e-3 if lam == 0.0 else lam * 10.0
+                if lam > 1e10:
+                    raise NotConvergedError(
+                        f"{kind} fit found no descent step; check the points belong to one {kind}"
+                    )
+                continue
+            size = float(np.max(np.abs(W @ step)))
+            trial = apply(state, step)
+            r2, J2 = fun(trial)
+            cost2 = _sumsq(r2)
+            if cost2 <= cost * (1.0 + tolerance.FIT_COST_ROUNDOFF):  # equal to round-off
+                break
+            if size < tolerance.FIT_STAGNATION_STEP:
+                return state, r, J, iteration
+            lam = 1e-3 if lam == 0.0 else lam * 10.0
+            if lam > 1e10:
+                raise NotConvergedError(
+                    f"{kind} fit found no descent step; check the points belong to one {kind}"
+                )
+        decrease = cost - cost2
+        state, r, J, cost = trial, r2, J2, cost2
+        # Converged: the step is below FIT_STEP; or it is small and either the cost no
+        # longer moves (round-off floor) or the next step, predicted from the last two
+        # (size² / previous: GN on small residuals converges at least that fast), is.
+        if (
+            size < tolerance.FIT_STEP
+            or (size < tolerance.FIT_STAGNATION_STEP and decrease <= 1e-12 * cost)
+            or (
+                size < tolerance.FIT_PREDICTED_STEP and size * size / prev_size < tolerance.FIT_STEP
+            )
+        ):
+            return state, r, J, iteration
+        prev_size = size
+        lam = 0.0 if lam < 1e-6 else lam / 10.0
+    raise NotConvergedError(
+        f"{kind} fit did not converge in {tolerance.FIT_MAX_ITERATIONS} iterations; "
+        f"check the points belong to one {kind} and are not far off it"
+    )
+
+
+def _check_determined(H: Array, weights: Array, kind: str) -> None:
+    Hs = np.diag(1.0 / weights) @ H @ np.diag(1.0 / weights)
+    ev = np.linalg.eigvalsh(Hs)
+    if ev[0] <= (tolerance.FIT_DEGENERATE_RATIO**2) * ev[-1]:
+        raise DegenerateGeometryError(
+            f"the points do not determine the {kind}'s parameters (normal matrix singular); "
+            "probe more points spread over a larger part of the feature"
+        )
+
+
+# --------------------------------------------------------------------------- plane, line, point
+
+
+def fit_plane(
+    points: ArrayLike,
+    *,
+    outside_point: ArrayLike | None = None,
+    last_point_is_outside: bool = False,
+    probe_radius: float = 0.0,
+) -> FitResult:
+    """Orthogonal least-squares plane through points (document 001, section 3).
+
+    Parameters
+    ----------
+    points : array_like, shape (N, 3)
+        Probe-centre positions, metres, N >= 3 (N >= 4 with ``last_point_is_outside``).
+    outside_point : array_like, shape (3,), optional
+        A point on the probe's side (outside the material); the normal points toward it.
+    last_point_is_outside : bool
+        The calibration report's convention: the last point lies above the plane,
+        outside the material; it orients the normal and is not fitted.
+    probe_radius : float
+        Radius of a spherical stylus (m); the plane is moved by it toward the material
+        (against the normal). Needs an orientation.
+
+    Returns
+    -------
+    FitResult
+        Plane ``n·x + c = 0``; residuals signed along n. Without orientation the sign
+        of n is deterministic (its largest component positive) but has no meaning.
+
+    Raises
+    ------
+    UnderdeterminedError
+        Fewer than 3 fitted points.
+    DegenerateGeometryError
+        Coincident or collinear points; an orientation point on the plane.
+    InvalidGeometryError
+        NaN/infinite input, both orientations given, compensation without orientation.
+
+    Examples
+    --------
+    >>> fit_plane([[0, 0, 0], [1, 0, 0], [2, 0, 0]])  # doctest: +ELLIPSIS
+    Traceback (most recent call last):
+    ...
+    rworld.errors.DegenerateGeometryError: 3 collinear points cannot define a plane ...
+    """
+    P = _points(points, "plane") if not last_point_is_outside else _points(points, "point")
+    orientation: Array | None = None
+    if last_point_is_outside:
+        if outside_point is not None:
+            raise InvalidGeometryError(
+                "give either outside_point or last_point_is_outside, not both"
+            )
+        orientation = P[-1]
+        P = P[:-1]
+        if len(P) < MIN_POINTS["plane"]:
+            raise UnderdeterminedError(
+                f"a plane needs at least 3 fitted points plus the orientation point, got "
+                f"{len(P)} + 1; probe more points"
+            )
+    elif outside_point is not None:
+        orientation = finite_array(outside_point, (3,), "outside_point")
+    rp = _check_probe(probe_radius, "outside")
+    c = _centre(P, "plane", keep_q=False)
+    _check_not_collinear(c, "plane")
+    n = c.eigenvectors[:, 0].copy()
+    if orientation is not None:
+        side = float(n @ (orientation - c.centroid))
+        if abs(side) <= tolerance.ORIENTATION_DISTANCE * max(1.0, c.scale):
+            raise DegenerateGeometryError(
+                "the orientation point lies on the fitted plane and cannot say which side is "
+                "outside; give a point clearly above the surface"
+            )
+        if side < 0.0:
+            n = -n
+    else:
+        if rp > 0.0:
+            raise InvalidGeometryError(
+                "probe-radius compensation of a plane needs to know the probe's side; give "
+                "outside_point or last_point_is_outside"
+            )
+        if n[int(np.argmax(np.abs(n)))] < 0.0:
+            n = -n
+    offset = -float(n @ c.centroid)
+    # n·p + c straight from the raw points: one BLAS pass, no centred copy; the
+    # cancellation costs about eps·|p| (2e-14 m at 100 m from the origin).
+    residuals = _rows_times(P, n)
+    residuals += offset
+    # Minimal parametrisation: (shift along n at the centroid, tilt toward u, tilt toward v).
+    u, v = c.eigenvectors[:, 2], c.eigenvectors[:, 1]
+    N = len(P)
+    H = np.diag([float(N), c.eigenvalues[2], c.eigenvalues[1]])
+    G = np.zeros((4, 3))
+    G[:3, 1] = u
+    G[:3, 2] = v
+    G[3] = [-1.0, -float(u @ c.centroid), -float(v @ c.centroid)]
+    cov = _covariance(H, _sumsq(residuals), N - 3, G)
+    return _result("plane", Plane(n, offset + rp), residuals, cov)
+
+
+def fit_line(points: ArrayLike) -> FitResult:
+    """Orthogonal least-squares line: the centroid and the scatter's largest eigenvector.
+
+    Parameters
+    ----------
+    points : array_like, shape (N, 3)
+        Metres, N >= 2. The direction runs from the first point toward the last.
+
+    Returns
+    -------
+    FitResult
+        Line with ``point`` the centroid; residuals the unsigned distances.
+
+    Raises
+    ------
+    UnderdeterminedError
+        Fewer than 2 points.
+    DegenerateGeometryError
+        Coincident points, or first and last points at the same place along the line.
+    """
+    P = _points(points, "line")
+    c = _centre(P, "line")
+    d = c.eigenvectors[:, 2].copy()
+    along = float(d @ (P[-1] - P[0]))
+    if abs(along) <= tolerance.ORIENTATION_DISTANCE * max(1.0, c.scale):
+        raise DegenerateGeometryError(
+            "the first and last points are at the same place along the line, so they cannot "
+            "orient it; probe the first and the last point at the two ends"
+        )
+    if along < 0.0:
+        d = -d
+    u, v = c.eigenvectors[:, 1], c.eigenvectors[:, 0]
+    t = _rows_times(c.centred, d)
+    perp = c.centred - np.outer(t, d)
+    residuals = np.linalg.norm(perp, axis=1)
+    N = len(P)
+    stt = _sumsq(t)
+    # Parameters (shift u, shift v, tilt u, tilt v); Σt = 0 (centred) makes H diagonal.
+    H = np.diag([float(N), float(N), stt, stt])
+    G = np.zeros((6, 4))
+    G[:3, 0], G[:3, 1], G[3:, 2], G[3:, 3] = u, v, u, v
+    cov = _covariance(H, _sumsq(residuals), 2 * N - 4, G)
+    return _result("line", Line(c.centroid, d), residuals, cov)
+
+
+def fit_point(points: ArrayLike) -> FitResult:
+    """A point feature from repeated probes: their mean.
+
+    Returns
+    -------
+    FitResult
+        Residuals are the distances of the probes to the mean; the covariance is that
+        of the mean (sample covariance / N), None for a single probe.
+    """
+    P = _points(points, "point")
+    center = P.mean(axis=0)
+    Q = P - center
+    residuals = np.linalg.norm(Q, axis=1)
+    N = len(P)
+    cov = (Q.T @ Q) / (N - 1) / N if N > 1 else None
+    return _result("point", Point(center), residuals, cov)
+
+
+# --------------------------------------------------------------------------- sphere
+
+
+def _sphere_fun(Q: Array) -> Callable[[tuple[Array, float]], tuple[Array, Array]]:
+    def fun(state: tuple[Array, float]) -> tuple[Array, Array]:
+        center, radius = state
+        D = Q - center
+        dist = np.sqrt(np.einsum("ij,ij->i", D, D))
+        J = np.empty((len(Q), 4))
+        J[:, :3] = -D / dist[:, None]
+        J[:, 3] = -1.0
+        return dist - radius, J
+
+    return fun
+
+
+def _sphere_apply(state: tuple[Array, float], step: Array) -> tuple[Array, float]:
+    return state[0] + step[:3], state[1] + float(step[3])
+
+
+def _algebraic_sphere(Q: Array, scatter: Array | None = None) -> tuple[Array, float]:
+    """Linear (Kåsa) start: |q|² = 2 q·c + k, r² = k + |c|²; biased on caps.
+
+    Solved from its 4×4 normal equations: the data are centred (Σq = 0, so the
+    system is block diagonal up to round-off and well conditioned), and this is only
+    the start of the geometric iteration. ``scatter`` = QᵀQ when already known.
+    """
+    N = len(Q)
+    b = np.einsum("ij,ij->i", Q, Q)
+    A = np.zeros((4, 4))
+    A[:3, :3] = 4.0 * (Q.T @ Q if scatter is None else scatter)
+    A[3, 3] = N
+    rhs = np.append(2.0 * _t_times(Q, b), b.sum())
+    fast = _sphere_step(A, rhs)
+    x = np.array(fast) if fast is not None else np.linalg.solve(A, rhs)
+    r2 = x[3] + x[:3] @ x[:3]
+    center = x[:3]
+    radius = float(np.sqrt(r2)) if r2 > 0 else float(np.mean(np.linalg.norm(Q - center, axis=1)))
+    return center, radius
+
+
+def _sphere_step(H: Array, g: Array) -> list[float] | None:
+    """Solve the sphere's 4×4 normal equations by eliminating the radius.
+
+    H = [[A, s], [sᵀ, N]]: the Schur complement A − s sᵀ/N (3×3, symmetric positive
+    definite) is solved by its adjugate in plain floats, then the radius step
+    follows. Cheaper than a LAPACK call through numpy at this size; None when the
+    complement is not positive definite (the caller falls back).
+    """
+    (a00, a01, a02, s0), (_, a11, a12, s1), (_, _, a22, s2), (_, _, _, n) = H.tolist()
+    g0, g1, g2, g3 = g.tolist()
+    b00, b01, b02 = a00 - s0 * s0 / n, a01 - s0 * s1 / n, a02 - s0 * s2 / n
+    b11, b12, b22 = a11 - s1 * s1 / n, a12 - s1 * s2 / n, a22 - s2 * s2 / n
+    h0, h1, h2 = g0 - s0 * g3 / n, g1 - s1 * g3 / n, g2 - s2 * g3 / n
+    c00 = b11 * b22 - b12 * b12
+    c01 = b02 * b12 - b01 * b22
+    c02 = b01 * b12 - b02 * b11
+    c11 = b00 * b22 - b02 * b02
+    c12 = b01 * b02 - b00 * b12
+    c22 = b00 * b11 - b01 * b01
+    det = b00 * c00 + b01 * c01 + b02 * c02
+    if not (b00 > 0.0 and c22 > 0.0 and det > 0.0):
+        return None
+    x0 = (c00 * h0 + c01 * h1 + c02 * h2) / det
+    x1 = (c01 * h0 + c11 * h1 + c12 * h2) / det
+    x2 = (c02 * h0 + c12 * h1 + c22 * h2) / det
+    return [x0, x1, x2, (g3 - s0 * x0 - s1 * x1 - s2 * x2) / n]
+
+
+def _gram_columns(A: Array) -> Array:
+    """A Aᵀ (k, k) for wide A (k, N), accumulated by blocks of columns (see ``_BLOCK``)."""
+    if A.shape[1] <= _BLOCK:
+        return A @ A.T
+    out = np.zeros((len(A), len(A)))
+    for i in range(0, A.shape[1], _BLOCK):
+        blk = A[:, i : i + _BLOCK]
+        out += blk @ blk.T
+    return out
+
+
+def _columns_times(A: Array, y: Array) -> Array:
+    """A y (k,) for wide A (k, N) and y (N,), by blocks of columns."""
+    if A.shape[1] <= _BLOCK:
+        return A @ y
+    out = np.zeros(len(A))
+    for i in range(0, A.shape[1], _BLOCK):
+        out += A[:, i : i + _BLOCK] @ y[i : i + _BLOCK]
+    return out
+
+
+def _sphere_gauss_newton(
+    Q: Array, center: Array, radius: float, scale: float
+) -> tuple[tuple[Array, float], Array, Array, int] | None:
+    """Plain Gauss–Newton for the sphere with JᵀJ and Jᵀr formed from sums.
+
+    J = [−e, −1] with e the unit vectors from the centre (never materialised as J).
+    The points are held as three contiguous coordinate rows (3, N), so every
+    elementwise operation runs over N values, not over rows of 3 (several times
+    faster at 10³ points). Stops when the step is below ``FIT_STEP`` (relative to
+    ``scale``) or the next step, predicted from the last two (``size² / previous``,
+    which bounds both the quadratic and the fast linear convergence of GN on small
+    residuals), is. Returns None when a step fails to lower the cost (the caller
+    then runs the damped solver), else ((centre, radius), r, JᵀJ, iterations).
+    """
+    X = np.ascontiguousarray(Q.T)
+    N = X.shape[1]
+    ones = np.ones(N)
+    prev_cost = np.inf
+    prev_size = np.inf
+    done = False
+    H = np.empty((4, 4))
+    H[3, 3] = N
+    g = np.empty(4)
+    for iteration in range(1, tolerance.FIT_MAX_ITERATIONS + 1):
+        D = X - center[:, None]
+        dist = np.sqrt(np.einsum("ij,ij->j", D, D))
+        r = dist - radius
+        cost = _sumsq(r)
+        if cost > prev_cost * (1.0 + tolerance.FIT_COST_ROUNDOFF):
+            return None
+        D /= dist  # the unit vectors e, in place
+        H[:3, :3] = _gram_columns(D)
+        H[:3, 3] = H[3, :3] = _columns_times(D, ones)
+        if done:
+            return (center, radius), r, H.copy(), iteration - 1
+        g[:3] = _columns_times(D, r)  # g = −Jᵀr
+        g[3] = r.sum()
+        step = _sphere_step(H, g)
+        if step is None:
+            return None
+        size = max(abs(x) for x in step) / scale
+        center = center + np.array(step[:3])
+        radius = radius + step[3]
+        done = size < tolerance.FIT_STEP or (
+            iteration >= 2
+            and size < tolerance.FIT_PREDICTED_STEP
+            and size * size / prev_size < tolerance.FIT_STEP
+        )
+        prev_cost, prev_size = cost, size
+    raise NotConvergedError(
+        f"sphere fit did not converge in {tolerance.FIT_MAX_ITERATIONS} iterations; check the "
+        "points belong to one sphere"
+    )
+
+
+def fit_sphere(
+    points: ArrayLike, *, probe_radius: float = 0.0, material: str = "outside"
+) -> FitResult:
+    """Orthogonal least-squares sphere (Gauss–Newton/LM on |p − c| − r from a Kåsa start).
+
+    Parameters
+    ----------
+    points : array_like, shape (N, 3)
+        Probe-centre positions, metres, N >= 4, not coplanar.
+    probe_radius : float
+        Stylus radius (m); the radius shrinks by it for ``material='outside'`` (a ball
+        probed from outside) and grows for ``'inside'`` (a spherical socket).
+
+    Raises
+    ------
+    UnderdeterminedError, DegenerateGeometryError, NotConvergedError, InvalidGeometryError
+    """
+    P = _points(points, "sphere")
+    rp = _check_probe(probe_radius, material)
+    c = _centre(P, "sphere")
+    _check_not_collinear(c, "sphere")
+    _check_not_coplanar(c, "sphere")
+    scatter = (c.eigenvectors * c.eigenvalues) @ c.eigenvectors.T
+    center0, radius0 = _algebraic_sphere(c.centred, scatter)
+    weights = np.full(4, 1.0 / c.scale)
+    fast = _sphere_gauss_newton(c.centred, center0, radius0, c.scale)
+    if fast is not None:
+        (center, radius), r, H, it = fast
+    else:
+        (center, radius), r, J, it = _gauss_newton(
+            _sphere_fun(c.centred), _sphere_apply, (center0, radius0), weights, "sphere"
+        )
+        H = _gram(J)
+    _check_determined(H, weights, "sphere")
+    cov = _covariance(H, _sumsq(r), len(P) - 4, np.eye(4), weights)
+    surface = _compensated_radius(radius, rp, material, "sphere")
+    return _result("sphere", Sphere(c.centroid + center, surface), r, cov, it)
+
+
+# --------------------------------------------------------------------------- circle
+
+
+def _kasa_2d(x: Array, y: Array) -> tuple[float, float, float]:
+    A = np.column_stack([2.0 * x, 2.0 * y, np.ones_like(x)])
+    sol = np.linalg.lstsq(A, x * x + y * y, rcond=None)[0]
+    a, b, k = (float(s) for s in sol)
+    r2 = k + a * a + b * b
+    radius = np.sqrt(r2) if r2 > 0 else float(np.mean(np.hypot(x - a, y - b)))
+    return a, b, float(radius)
+
+
+def _circle_fun(Q: Array) -> Callable[[tuple[Array, Array, float]], tuple[Array, Array]]:
+    n_pts = len(Q)
+
+    def fun(state: tuple[Array, Array, float]) -> tuple[Array, Array]:
+        center, n, radius = state
+        u, v = perpendicular_basis(n)
+        D = Q - center
+        h = _rows_times(D, n)
+        W = D - np.outer(h, n)
+        rho = np.sqrt(np.einsum("ij,ij->i", W, W))
+        E = W / rho[:, None]
+        L = _rows_times(D, np.column_stack([u, v]))
+        du, dv = L[:, 0], L[:, 1]
+        r = np.concatenate([h, rho - radius])
+        J = np.zeros((2 * n_pts, 6))
+        # h = n·(q − c): d/dc = −n, d/dtilt_u = (q − c)·u, d/dtilt_v = (q − c)·v
+        J[:n_pts, :3] = -n
+        J[:n_pts, 3] = du
+        J[:n_pts, 4] = dv
+        # ρ = |(q − c) − h n|: d/dc = −e, d/dtilt = −h (q − c)·u / ρ, d/dr: −1
+        J[n_pts:, :3] = -E
+        J[n_pts:, 3] = -h * du / rho
+        J[n_pts:, 4] = -h * dv / rho
+        J[n_pts:, 5] = -1.0
+        return r, J
+
+    return fun
+
+
+def _circle_apply(state: tuple[Array, Array, float], step: Array) -> tuple[Array, Array, float]:
+    center, n, radius = state
+    u, v = perpendicular_basis(n)
+    n2 = n + step[3] * u + step[4] * v
+    return center + step[:3], n2 / np.linalg.norm(n2), radius + float(step[5])
+
+
+def fit_circle(
+    points: ArrayLike, *, probe_radius: float = 0.0, material: str = "outside"
+) -> FitResult:
+    """Orthogonal least-squares circle in space.
+
+    Minimises Σ dᵢ² with dᵢ² = hᵢ² + (ρᵢ − r)², hᵢ the height of point i above the
+    circle's plane and ρᵢ its distance from the centre within that plane: the true
+    distance in space to the circle. Start: the least-squares plane, then a 2D Kåsa
+    circle in it; then Gauss–Newton/LM over (centre, normal, radius).
+
+    Parameters
+    ----------
+    points : array_like, shape (N, 3)
+        Probe-centre positions, metres, N >= 3, not collinear.
+    probe_radius : float
+        Stylus radius (m), applied in the circle's plane: the radius shrinks for
+        ``material='outside'`` (a boss) and grows for ``'inside'`` (a bore).
+
+    Returns
+    -------
+    FitResult
+        Circle; residuals the unsigned distances in space. The normal's sign follows
+        the right-hand rule of the point order (counter-clockwise seen from +normal)
+        when the points run around the arc in order, otherwise the PCA sign.
+
+    Raises
+    ------
+    UnderdeterminedError, DegenerateGeometryError, NotConvergedError, InvalidGeometryError
+    """
+    P = _points(points, "circle")
+    rp = _check_probe(probe_radius, material)
+    c = _centre(P, "circle")
+    _check_not_collinear(c, "circle")
+    n0 = c.eigenvectors[:, 0].copy()
+    # Orient by the sense of travel of the points (mean of consecutive cross products).
+    turn = np.cross(c.centred[:-1], c.centred[1:]).sum(axis=0)
+    if float(turn @ n0) < 0.0:
+        n0 = -n0
+    u0, v0 = perpendicular_basis(n0)
+    L = _rows_times(c.centred, np.column_stack([u0, v0]))
+    a, b, radius0 = _kasa_2d(L[:, 0], L[:, 1])
+    start = (a * u0 + b * v0, n0, radius0)
+    weights = np.array([1.0 / c.scale] * 3 + [1.0, 1.0, 1.0 / c.scale])
+    (center, n, radius), r, J, it = _gauss_newton(
+        _circle_fun(c.centred), _circle_apply, start, weights, "circle"
+    )
+    H = _gram(J)
+    _check_determined(H, weights, "circle")
+    N = len(P)
+    residuals = np.hypot(r[:N], r[N:])
+    u, v = perpendicular_basis(n)
+    G = np.zeros((7, 6))
+    G[:3, :3] = np.eye(3)
+    G[3:6, 3], G[3:6, 4] = u, v
+    G[6, 5] = 1.0
+    cov = _covariance(H, _sumsq(r), 2 * N - 6, G, weights)  # 2 residual components a point
+    surface = _compensated_radius(radius, rp, material, "circle")
+    return _result("circle", Circle(c.centroid + center, n, surface), residuals, cov, it)
+
+
+# --------------------------------------------------------------------------- cylinder
+
+
+def _cylinder_fun(Q: Array) -> Callable[[tuple[Array, Array, float]], tuple[Array, Array]]:
+    def fun(state: tuple[Array, Array, float]) -> tuple[Array, Array]:
+        x0, a, radius = state
+        u, v = perpendicular_basis(a)
+        D = Q - x0
+        L = _rows_times(D, np.column_stack([u, v, a]))
+        qu, qv, qa = L[:, 0], L[:, 1], L[:, 2]
+        rho = np.hypot(qu, qv)
+        J = np.empty((len(Q), 5))
+        J[:, 0] = -qu / rho
+        J[:, 1] = -qv / rho
+        J[:, 2] = qa * J[:, 0]
+        J[:, 3] = qa * J[:, 1]
+        J[:, 4] = -1.0
+        return rho - radius, J
+
+    return fun
+
+
+def _cylinder_apply(state: tuple[Array, Array, float], step: Array) -> tuple[Array, Array, float]:
+    x0, a, radius = state
+    u, v = perpendicular_basis(a)
+    a2 = a + step[2] * u + step[3] * v
+    a2 /= np.linalg.norm(a2)
+    x1 = x0 + step[0] * u + step[1] * v
+    x1 = x1 - (x1 @ a2) * a2  # keep the axis point nearest the centroid (the origin)
+    return x1, a2, radius + float(step[4])
+
+
+def _fibonacci_hemisphere(n: int) -> Array:
+    """``n`` nearly uniform unit vectors on the upper hemisphere (golden-angle spiral)."""
+    k = np.arange(n) + 0.5
+    z = 1.0 - k / n
+    phi = k * np.pi * (3.0 - np.sqrt(5.0))
+    s = np.sqrt(1.0 - z * z)
+    return np.column_stack([s * np.cos(phi), s * np.sin(phi), z])
+
+
+#: Candidate axis directions tried for a cylinder's start besides the three PCA axes.
+_CYLINDER_DIRECTIONS = _fibonacci_hemisphere(60)
+
+#: Starts refined by Gauss-Newton (the best by the cost of their projected 2D circle).
+_CYLINDER_STARTS = 4
+
+#: ... and for at most _CYLINDER_FEW_POINTS points, where many cylinders pass near
+#: the points and local minima abound. Measured on random noise-free sets: with 4
+#: starts 5 of 300 sets of 6-11 points ended in a wrong minimum; with 12, a 6-point
+#: set found by Hypothesis still did; with 24, none of 1,000 sets of 6-8 points
+#: (about 50 ms a fit at that size).
+_CYLINDER_STARTS_FEW = 24
+_CYLINDER_FEW_POINTS = 20
+
+#: The start search scores directions on at most this many points (evenly strided).
+_CYLINDER_SCORE_POINTS = 600
+
+#: The refined starts compete on at most this many points (evenly strided); only the
+#: winner is then refined on all points.
+_CYLINDER_SELECT_POINTS = 4000
+
+
+def _cylinder_starts(c: _Centred) -> list[tuple[Array, tuple[float, float, float]]]:
+    """Start axes: the PCA axes and a hemisphere of directions, scored on a subsample.
+
+    For each direction the points are projected onto the plane across it and a 2D
+    Kåsa circle is fitted; the geometric cost Σ(ρ − r)² of that circle ranks the
+    directions. The best ``_CYLINDER_STARTS`` (distinct by more than ~10°) are
+    returned with their circles (fitted on the subsample: only a start). Robust on
+    partial arcs and on few points scattered over a short, thick cylinder, where PCA
+    alone misleads.
+    """
+    stride = max(1, len(c.centred) // _CYLINDER_SCORE_POINTS)
+    Qs = c.centred[::stride]
+    directions = np.vstack([c.eigenvectors.T, _CYLINDER_DIRECTIONS])
+    scored = []
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+        for a in directions:
+            u, v = perpendicular_basis(a)
+            x, y = Qs @ u, Qs @ v
+            xa, xb, radius = _kasa_2d(x, y)
+            if not np.isfinite(radius) or radius > 1e6 * c.scale:
+                continue
+            cost = float(np.sum((np.hypot(x - xa, y - xb) - radius) ** 2))
+            if np.isfinite(cost):
+                scored.append((cost, a))
+    scored.sort(key=lambda item: item[0])
+    chosen: list[Array] = []
+    wanted = _CYLINDER_STARTS_FEW if c.n <= _CYLINDER_FEW_POINTS else _CYLINDER_STARTS
+    for _, a in scored:
+        if all(abs(float(a @ b)) < 0.985 for b in chosen):
+            chosen.append(a)
+        if len(chosen) == wanted:
+            break
+    out = []
+    for a in chosen:
+        u, v = perpendicular_basis(a)
+        out.append((a, _kasa_2d(Qs @ u, Qs @ v)))
+    return out
+
+
+def fit_cylinder(
+    points: ArrayLike, *, probe_radius: float = 0.0, material: str = "outside"
+) -> FitResult:
+    """Orthogonal least-squares cylinder: minimises Σ (distance to axis − r)².
+
+    Starts: the three PCA axes and 60 directions spread over a hemisphere, each
+    scored by the cost of a 2D Kåsa circle of the points projected along it (on a
+    subsample); the four best distinct directions (24 for 20 points or fewer) are
+    refined by Gauss–Newton/LM over (axis shift 2, axis tilt 2, radius) on a
+    subsample of at most 4,000 points, and the winner is refined on all points. This
+    finds the axis of long cylinders, short rings, partial arcs and a few points
+    scattered on a thick cylinder, where PCA alone misleads. It is a multi-start
+    search, not a proof of the global minimum: see the module notes.
+
+    Parameters
+    ----------
+    points : array_like, shape (N, 3)
+        Probe-centre positions, metres, N >= 5.
+    probe_radius : float
+        Stylus radius (m): the radius shrinks for ``material='outside'`` (a shaft),
+        grows for ``'inside'`` (a bore).
+
+    Returns
+    -------
+    FitResult
+        Cylinder with ``point`` the axis point nearest the centroid; ``direction``
+        oriented from the first point toward the last along the axis (the PCA sign
+        when they are level); residuals distance to axis − r (positive outside).
+
+    Raises
+    ------
+    UnderdeterminedError, DegenerateGeometryError, NotConvergedError, InvalidGeometryError
+    """
+    P = _points(points, "cylinder")
+    rp = _check_probe(probe_radius, material)
+    c = _centre(P, "cylinder")
+    _check_not_collinear(c, "cylinder")
+    weights = np.array([1.0 / c.scale] * 2 + [1.0, 1.0, 1.0 / c.scale])
+    # The starts compete on a subsample (all points when there are few); the winners
+    # are then refined on all points, best first, until one converges.
+    stride = max(1, c.n // _CYLINDER_SELECT_POINTS)
+    sample_fun = _cylinder_fun(c.centred[::stride])
+    candidates: list[tuple[float, Any]] = []
+    errors: list[Exception] = []
+    for a0, (xa, xb, radius0) in _cylinder_starts(c):
+        u0, v0 = perpendicular_basis(a0)
+        start = (xa * u0 + xb * v0, a0, radius0)
+        try:
+            state, r, J, it = _gauss_newton(sample_fun, _cylinder_apply, start, weights, "cylinder")
+        except (NotConvergedError, DegenerateGeometryError, np.linalg.LinAlgError) as exc:
+            errors.append(exc)
+            continue
+        candidates.append((_sumsq(r), (state, r, J, it)))
+    candidates.sort(key=lambda item: item[0])
+    best: tuple[float, Any] | None = None
+    if stride == 1:
+        best = candidates[0] if candidates else None
+    else:
+        fun = _cylinder_fun(c.centred)
+        for _, (state, *_rest) in candidates:
+            try:
+                best = (0.0, _gauss_newton(fun, _cylinder_apply, state, weights, "cylinder"))
+                break
+            except (NotConvergedError, DegenerateGeometryError, np.linalg.LinAlgError) as exc:
+                errors.append(exc)
+    if best is None:
+        if errors and isinstance(errors[0], NotConvergedError):
+            raise errors[0]
+        raise DegenerateGeometryError(
+            "the points do not determine a cylinder; probe more points around and along it"
+        )
+    (x0, a, radius), r, J, it = best[1]
+    H = _gram(J)
+    _check_determined(H, weights, "cylinder")
+    # G maps the minimal parameters (in the basis the Jacobian was built in) to the
+    # canonical (point, direction, radius); a flip of the direction flips its rows.
+    u, v = perpendicular_basis(a)
+    G = np.zeros((7, 5))
+    G[:3, 0], G[:3, 1] = u, v
+    G[:3, 2] = -(x0 @ u) * a
+    G[:3, 3] = -(x0 @ v) * a
+    G[3:6, 2], G[3:6, 3] = u, v
+    G[6, 4] = 1.0
+    if float(a @ (P[-1] - P[0])) < 0.0:
+        a = -a
+        G[3:6] *= -1.0
+    cov = _covariance(H, _sumsq(r), len(P) - 5, G, weights)
+    surface = _compensated_radius(radius, rp, material, "cylinder")
+    return _result("cylinder", Cylinder(c.centroid + x0, a, surface), r, cov, it)
+
+
+# --------------------------------------------------------------------------- dispatch
+
+
+def fit_feature(
+    kind: str,
+    points: ArrayLike,
+    probe_radius: float = 0.0,
+    material: str = "outside",
+    outside_point: ArrayLike | None = None,
+    last_point_is_outside: bool = False,
+) -> FitResult:
+    """Fit one feature of ``kind`` to probed points: what ``POST /geometry/fit`` calls.
+
+    Parameters
+    ----------
+    kind : {'plane', 'line', 'circle', 'sphere', 'cylinder', 'point'}
+    points : array_like, shape (N, 3)
+        Probe-centre positions, metres.
+    probe_radius : float
+        Spherical stylus radius (m), >= 0. Refused (> 0) for a line and a point,
+        which have no surface side.
+    material : {'outside', 'inside'}
+        Side of the material for circles, spheres and cylinders.
+    outside_point, last_point_is_outside
+        Orientation of a plane (see :func:`fit_plane`); refused for other kinds.
+
+    Raises
+    ------
+    InvalidGeometryError
+        Unknown kind, NaN/infinite input, options that do not apply to the kind.
+    UnderdeterminedError, DegenerateGeometryError, NotConvergedError
+        As the individual fits.
+    """
+    if kind not in KINDS:
+        raise InvalidGeometryError(f"unknown feature kind {kind!r}; use one of {list(KINDS)}")
+    rp = _check_probe(probe_radius, material)
+    if kind != "plane" and (outside_point is not None or last_point_is_outside):
+        raise InvalidGeometryError(
+            f"outside_point and last_point_is_outside orient planes only, not a {kind}"
+        )
+    if kind == "plane":
+        return fit_plane(
+            points,
+            outside_point=outside_point,
+            last_point_is_outside=last_point_is_outside,
+            probe_radius=rp,
+        )
+    if kind in ("line", "point"):
+        if rp > 0.0:
+            raise InvalidGeometryError(
+                f"probe-radius compensation is not defined for a {kind} (it has no surface "
+                "side); give probe_radius 0, or fit the surfaces it lies on"
+            )
+        return fit_line(points) if kind == "line" else fit_point(points)
+    fit = {"circle": fit_circle, "sphere": fit_sphere, "cylinder": fit_cylinder}[kind]
+    return fit(points, probe_radius=rp, material=material)
