@@ -37,3 +37,12 @@ FIT_STEP = 1e-13
 
 #: ... or after this many iterations, raising NotConvergedError.
 FIT_MAX_ITERATIONS = 200
+
+#: Relative asymmetry (and negative eigenvalue) allowed in a link's inertia tensor,
+#: relative to its largest entry: data typed from tables to 9-10 digits pass, a
+#: transposed or mistyped off-diagonal term does not.
+INERTIA_SYMMETRY = 1e-9
+
+#: The scale below which an inertia tensor counts as zero (a massless link, kg·m²),
+#: so the relative checks above never divide by zero.
+INERTIA_FLOOR = 1e-300
