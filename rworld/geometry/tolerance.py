@@ -46,3 +46,9 @@ INERTIA_SYMMETRY = 1e-9
 #: The scale below which an inertia tensor counts as zero (a massless link, kg·m²),
 #: so the relative checks above never divide by zero.
 INERTIA_FLOOR = 1e-300
+
+#: Added to |R_ij| in the separating-axis test of two oriented boxes (Ericsson,
+#: Real-Time Collision Detection, 4.4.1): with parallel edges their cross product is
+#: near zero and round-off alone could report a separation. It widens each box by
+#: about 1e-12 of its size: touching boxes count as touching, not apart.
+SAT_PARALLEL = 1e-12
