@@ -28,6 +28,7 @@ mounted on).
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -60,7 +61,7 @@ class OrientedBox:
         InvalidGeometryError
             If ``T_world_frame`` is not a rigid transform.
         """
-        T = as_pose(T_world_frame, "box frame pose")
+        T = _rigid(T_world_frame, "box frame pose")
         T_box = T.copy()
         T_box[:3, 3] = T[:3, :3] @ np.asarray(box.center, dtype=float) + T[:3, 3]
         return cls(T_box, 0.5 * np.asarray(box.size, dtype=float))
@@ -101,6 +102,13 @@ def boxes_intersect(a: OrientedBox, b: OrientedBox) -> bool:
     >>> boxes_intersect(unit, OrientedBox(T, np.full(3, 0.5)))
     False
     """
+    # Early out: centres further apart than the two circumscribed spheres' radii.
+    d = (b.T_world_box[:3, 3] - a.T_world_box[:3, 3]).tolist()
+    reach = math.sqrt(float(a.half_sizes @ a.half_sizes)) + math.sqrt(
+        float(b.half_sizes @ b.half_sizes)
+    )
+    if d[0] * d[0] + d[1] * d[1] + d[2] * d[2] > reach * reach * (1.0 + tolerance.SAT_PARALLEL):
+        return False
     Ra = a.T_world_box[:3, :3]
     # R[i][j] = a_i · b_j and t = the centre offset, both in a's frame.
     R = (Ra.T @ b.T_world_box[:3, :3]).tolist()
@@ -231,7 +239,7 @@ def tactile_reading(
     if sensor.cells is None:
         raise InputError("a tactile sensor needs cells: [rows, columns] of its array")
     rows, columns = sensor.cells
-    T = as_pose(T_world_sensor, "sensor pose")
+    T = _rigid(T_world_sensor, "sensor pose")
     world = _world_boxes(objects)
     cx, cy, cz = sensor.box.center
     sx, sy, sz = sensor.box.size
@@ -267,7 +275,7 @@ def proximity_reading(
         raise InputError("a proximity sensor needs its range (m) beyond the +z face of its box")
     n = sensor.segments or 1
     step = sensor.range / n
-    T = as_pose(T_world_sensor, "sensor pose")
+    T = _rigid(T_world_sensor, "sensor pose")
     cx, cy, cz = sensor.box.center
     sx, sy, sz = sensor.box.size
     face = cz + sz / 2
@@ -299,6 +307,23 @@ def sensor_reading(
 
 
 # --------------------------------------------------------------------------- helpers
+
+
+_I3 = np.eye(3)
+_LAST_ROW = np.array([0.0, 0.0, 0.0, 1.0])
+
+
+def _rigid(T: ArrayLike, what: str) -> Array:
+    """``T`` as a 4×4 rigid transform: the tree's poses pass a cheap check as they are;
+    anything else goes through :func:`as_pose`, which snaps round-off or raises."""
+    array = np.asarray(T, dtype=float)
+    if array.shape == (4, 4) and np.isfinite(array).all() and np.array_equal(array[3], _LAST_ROW):
+        R = array[:3, :3]
+        if np.abs(R.T @ R - _I3).max() <= tolerance.ROTATION_ROUNDOFF:
+            (a, b, c), (d, e, f), (g, h, i) = R.tolist()
+            if a * (e * i - f * h) - b * (d * i - f * g) + c * (d * h - e * g) > 0:
+                return array  # what as_pose would return unchanged
+    return as_pose(array, what)
 
 
 def _require_type(sensor: SensorProperties, expected: SensorType) -> None:
