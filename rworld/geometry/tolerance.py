@@ -52,3 +52,7 @@ INERTIA_FLOOR = 1e-300
 #: near zero and round-off alone could report a separation. It widens each box by
 #: about 1e-12 of its size: touching boxes count as touching, not apart.
 SAT_PARALLEL = 1e-12
+
+#: A direction whose norm is within this of 1 is a unit vector to round-off and is kept
+#: as given (normalising it again would change its last bits on every round trip).
+UNIT_ROUNDOFF = 1e-15

@@ -152,7 +152,9 @@ class Joint:
                 raise InvalidGeometryError(
                     f"joint {self.name!r}: the axis has zero length; give a unit direction"
                 )
-            object.__setattr__(self, "axis", tuple((axis / norm).tolist()))
+            if abs(norm - 1.0) > tolerance.UNIT_ROUNDOFF:  # a unit axis is kept bit for bit
+                axis = axis / norm
+            object.__setattr__(self, "axis", tuple(axis.tolist()))
 
     @property
     def is_dh(self) -> bool:
@@ -285,6 +287,174 @@ class Chain:
             if tcp.name == name:
                 return tcp
         raise NotFoundError(f"the chain has no TCP {name!r}; TCPs: {[t.name for t in self.tcps]}")
+
+
+# --------------------------------------------------------------------------- JSON form
+
+_JOINT_KEYS = {"name", "type", "theta", "alpha", "a", "s", "limits", "origin", "axis"}
+_LIMIT_KEYS = {"position", "velocity", "acceleration", "effort"}
+_LINK_KEYS = {"name", "mass", "center_of_mass", "inertia"}
+_TCP_KEYS = {"name", "pose", "link"}
+_CHAIN_KEYS = {"joints", "links", "tcps", "base", "base_link"}
+
+
+def chain_from_dict(data: dict[str, Any]) -> Chain:
+    """A chain from its JSON form (API.md, "Devices"), poses as row-major 4×4 lists::
+
+        {"joints": [{"name", "type", "theta", "alpha", "a", "s",
+                     "limits": {"position": [lo, hi], "velocity", "acceleration", "effort"},
+                     "origin": 4×4 (origin joints only), "axis": [x, y, z] (origin joints only)}],
+         "links": [{"name", "mass", "center_of_mass", "inertia": 3×3}]   (optional),
+         "tcps": [{"name", "pose": 4×4, "link": name | null}]            (optional),
+         "base": 4×4 (optional), "base_link": name (optional)}
+
+    Without ``links`` every joint carries a massless link named ``<joint>_link``.
+    Missing DH parameters are 0; missing limits are unbounded.
+
+    Raises
+    ------
+    InvalidGeometryError
+        On an unknown field, a missing name, or any value a part refuses.
+    """
+    _known(data, _CHAIN_KEYS, "a device")
+    joints_data = data.get("joints")
+    if not isinstance(joints_data, list) or not joints_data:
+        raise InvalidGeometryError("a device needs 'joints': a non-empty list of joints")
+    joints = []
+    for j in joints_data:
+        _known(j, _JOINT_KEYS, "a joint")
+        limits = j.get("limits") or {}
+        _known(limits, _LIMIT_KEYS, f"joint {j.get('name')!r} limits")
+        position = limits.get("position")
+        joints.append(
+            Joint(
+                name=_name(j, "joint"),
+                type=j.get("type", "revolute"),
+                theta=j.get("theta", 0.0),
+                alpha=j.get("alpha", 0.0),
+                a=j.get("a", 0.0),
+                s=j.get("s", 0.0),
+                limits=JointLimits(
+                    (-math.inf, math.inf)
+                    if position is None
+                    else _pair(position, f"joint {j['name']!r} limits.position"),
+                    limits.get("velocity"),
+                    limits.get("acceleration"),
+                    limits.get("effort"),
+                ),
+                origin=None
+                if j.get("origin") is None
+                else _rows(finite_array(j["origin"], (4, 4), "origin")),
+                axis=None
+                if j.get("axis") is None
+                else tuple(finite_array(j["axis"], (3,), "axis").tolist()),
+            )
+        )
+    links_data = data.get("links")
+    if links_data is None:
+        links = [Link(f"{joint.name}_link") for joint in joints]
+    else:
+        links = []
+        for link in links_data:
+            _known(link, _LINK_KEYS, "a link")
+            links.append(
+                Link(
+                    _name(link, "link"),
+                    link.get("mass", 0.0),
+                    tuple(link.get("center_of_mass", (0.0, 0.0, 0.0))),
+                    tuple(map(tuple, link.get("inertia", ((0.0,) * 3,) * 3))),
+                )
+            )
+    tcps = []
+    for tcp in data.get("tcps") or []:
+        _known(tcp, _TCP_KEYS, "a TCP")
+        pose = tcp.get("pose")
+        tcps.append(
+            Tcp(
+                _name(tcp, "TCP"),
+                _rows(np.eye(4)) if pose is None else _rows(finite_array(pose, (4, 4), "TCP pose")),
+                tcp.get("link"),
+            )
+        )
+    base = data.get("base")
+    return Chain(
+        tuple(joints),
+        tuple(links),
+        _rows(np.eye(4)) if base is None else _rows(finite_array(base, (4, 4), "base")),
+        tuple(tcps),
+        data.get("base_link"),
+    )
+
+
+def chain_to_dict(chain: Chain) -> dict[str, Any]:
+    """The JSON form of a chain (what :func:`chain_from_dict` reads); infinite position
+    limits are written as null."""
+
+    def limit(value: float) -> float | None:
+        return None if math.isinf(value) else value
+
+    joints = []
+    for j in chain.joints:
+        entry: dict[str, Any] = {
+            "name": j.name,
+            "type": j.type.value,
+            "theta": j.theta,
+            "alpha": j.alpha,
+            "a": j.a,
+            "s": j.s,
+            "limits": {
+                "position": [limit(j.limits.position[0]), limit(j.limits.position[1])],
+                "velocity": j.limits.velocity,
+                "acceleration": j.limits.acceleration,
+                "effort": j.limits.effort,
+            },
+        }
+        if not j.is_dh:
+            entry["origin"] = [list(r) for r in j.origin or ()]
+            entry["axis"] = list(j.axis or ())
+        joints.append(entry)
+    return {
+        "joints": joints,
+        "links": [
+            {
+                "name": link.name,
+                "mass": link.mass,
+                "center_of_mass": list(link.center_of_mass),
+                "inertia": [list(r) for r in link.inertia],
+            }
+            for link in chain.links
+        ],
+        "tcps": [
+            {"name": t.name, "pose": [list(r) for r in t.pose], "link": t.link} for t in chain.tcps
+        ],
+        "base": [list(r) for r in chain.base],
+        "base_link": chain.base_link,
+    }
+
+
+def _known(data: Any, allowed: set[str], what: str) -> None:
+    if not isinstance(data, dict):
+        raise InvalidGeometryError(f"{what} must be an object with fields {sorted(allowed)}")
+    unknown = set(data) - allowed
+    if unknown:
+        raise InvalidGeometryError(
+            f"{what} has no fields {sorted(unknown)}; allowed: {sorted(allowed)}"
+        )
+
+
+def _name(data: dict[str, Any], what: str) -> str:
+    name = data.get("name")
+    if not isinstance(name, str):
+        raise InvalidGeometryError(f"every {what} needs a 'name'")
+    return name
+
+
+def _pair(value: Any, what: str) -> tuple[float, float]:
+    if not isinstance(value, list | tuple) or len(value) != 2:
+        raise InvalidGeometryError(f"{what} must be [lo, hi]")
+    lo = -math.inf if value[0] is None else float(value[0])
+    hi = math.inf if value[1] is None else float(value[1])
+    return (lo, hi)
 
 
 # --------------------------------------------------------------------------- validation
@@ -558,6 +728,17 @@ def gravity_torques(chain: Chain, q: ArrayLike, gravity: ArrayLike = STANDARD_GR
     with zero velocities and accelerations, shape (n,)."""
     zeros = np.zeros(chain.dof)
     return inverse_dynamics(chain, q, zeros, zeros, gravity)
+
+
+def effort_violations(chain: Chain, tau: ArrayLike) -> tuple[str, ...]:
+    """Names of the joints whose torque or force ``tau`` (one per joint) exceeds its
+    effort limit: what the actuators cannot supply (document 001, section 4)."""
+    values = _values(chain, tau, "joint torques")
+    return tuple(
+        j.name
+        for j, t in zip(chain.joints, values, strict=True)
+        if j.limits.effort is not None and abs(t) > j.limits.effort
+    )
 
 
 # --------------------------------------------------------------------------- helpers

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import math
 import warnings
 
@@ -16,6 +17,9 @@ from rworld.model.kinematics import (
     JointLimits,
     Link,
     Tcp,
+    chain_from_dict,
+    chain_to_dict,
+    effort_violations,
     forward_kinematics,
     jacobian,
     link_poses,
@@ -303,3 +307,62 @@ def test_inputs_are_not_mutated():
     forward_kinematics(chain, q)
     jacobian(chain, q)
     np.testing.assert_array_equal(q, before)
+
+
+# --------------------------------------------------------------------------- JSON form
+
+
+def test_the_json_form_round_trips():
+    for make in CHAINS.values():
+        chain = make()
+        again = chain_from_dict(json.loads(json.dumps(chain_to_dict(chain))))
+        assert again == chain
+        q = random_values(chain, np.random.default_rng(12))
+        np.testing.assert_array_equal(forward_kinematics(again, q), forward_kinematics(chain, q))
+
+
+def test_the_api_form_of_a_device():
+    chain = chain_from_dict(
+        {
+            "joints": [
+                {"name": "j1", "type": "revolute", "theta": 0.1, "alpha": 1.5, "a": 0.2, "s": 0.3,
+                 "limits": {"position": [-1, 1], "velocity": 2, "effort": 50}},
+                {"name": "j2", "type": "prismatic"},
+            ],
+            "tcps": [{"name": "tool", "pose": np.eye(4).tolist()}],
+        }
+    )  # fmt: skip
+    assert [link.name for link in chain.links] == ["j1_link", "j2_link"]
+    assert chain.joints[0].limits == JointLimits((-1.0, 1.0), 2.0, None, 50.0)
+    assert chain.joints[1].limits.position == (-math.inf, math.inf)
+    assert chain.tcp("tool").link is None
+
+
+@pytest.mark.parametrize(
+    ("data", "message"),
+    [
+        ({}, "needs 'joints'"),
+        ({"joints": [{"name": "j", "speed": 1}]}, r"a joint has no fields \['speed'\]"),
+        ({"joints": [{"type": "revolute"}]}, "needs a 'name'"),
+        ({"joints": [{"name": "j", "limits": {"position": [1]}}]}, r"must be \[lo, hi\]"),
+        ({"joints": [{"name": "j"}], "extra": 1}, "a device has no fields"),
+        ({"joints": [{"name": "j", "theta": "x"}]}, "theta"),
+    ],
+)
+def test_a_malformed_json_form_is_refused(data, message):
+    with pytest.raises(InvalidGeometryError, match=message):
+        chain_from_dict(data)
+
+
+def test_effort_violations_name_the_overloaded_joints():
+    chain = chain_from_dict(
+        {
+            "joints": [
+                {"name": "a", "limits": {"effort": 10}},
+                {"name": "b"},
+                {"name": "c", "limits": {"effort": 1}},
+            ]
+        }
+    )
+    assert effort_violations(chain, [10.0, 1e6, -1.5]) == ("c",)
+    assert effort_violations(chain, [-11.0, 0, 0]) == ("a",)
