@@ -26,6 +26,7 @@ from rworld.model.kinematics import (
     static_torques,
     validate_joint_values,
 )
+from rworld.model.tree import WorldTree, new_node
 from tests.reference.devices import (
     puma560_chain,
     random_values,
@@ -366,3 +367,40 @@ def test_effort_violations_name_the_overloaded_joints():
     )
     assert effort_violations(chain, [10.0, 1e6, -1.5]) == ("c",)
     assert effort_violations(chain, [-11.0, 0, 0]) == ("a",)
+
+
+# --------------------------------------------------------------------------- in the world tree
+
+
+def test_a_grasped_part_follows_the_tcp_and_stays_on_release():
+    # How the world tree holds a device: link nodes chained under the device node with
+    # link_poses as their relative poses, TCP nodes under their link.
+    chain = puma560_chain()
+    tcp = Tcp("gripper", tuple(map(tuple, tool_pose())))
+    q0, q1 = np.zeros(6), random_values(chain, np.random.default_rng(13))
+    tree = WorldTree()
+    tree.add(new_node("robot", "device", pose=base_pose()))
+    parent = "robot"
+    for link, T in zip(chain.links, link_poses(chain, q0), strict=True):
+        tree.add(new_node(link.name, "frame", parent, "rigid", T))
+        parent = link.name
+    tree.add(new_node("gripper", "frame", parent, "rigid", tool_pose()))
+    T_world_part = base_pose() @ forward_kinematics(chain, q0, tcp) @ pose_offset()
+    tree.add(new_node("part", "object", pose=T_world_part))
+    tree.attach("part", "gripper", "rigid")
+
+    for link, T in zip(chain.links, link_poses(chain, q1), strict=True):
+        tree.set_relative_pose(link.name, T)
+    moved = base_pose() @ forward_kinematics(chain, q1, tcp) @ pose_offset()
+    np.testing.assert_allclose(tree.world_pose("part"), moved, atol=1e-12)
+
+    tree.detach("part")
+    for link, T in zip(chain.links, link_poses(chain, q0), strict=True):
+        tree.set_relative_pose(link.name, T)
+    np.testing.assert_allclose(tree.world_pose("part"), moved, atol=1e-12)
+
+
+def pose_offset() -> np.ndarray:
+    T = np.eye(4)
+    T[:3, 3] = [0.0, 0.0, 0.05]
+    return T
