@@ -602,8 +602,8 @@ def jacobian(chain: Chain, q: ArrayLike, tcp: Tcp | str | None = None) -> Array:
 def static_torques(
     chain: Chain, q: ArrayLike, wrench: ArrayLike, tcp: Tcp | str | None = None
 ) -> Array:
-    """Joint torques (N·m) or forces (N) that balance nothing but transmit a wrench:
-    ``τ = Jᵀ w``, shape (n,).
+    """The joint torques (N·m) or forces (N) with which the chain, held still, exerts a
+    wrench at a TCP (quasi-static, no gravity): ``τ = Jᵀ w``, shape (n,).
 
     ``wrench`` is ``[fx, fy, fz, mx, my, mz]`` (N, N·m) applied **by** the robot at
     the TCP origin, in the base frame (the order of the Jacobian's rows).
