@@ -177,3 +177,22 @@ FIT_COST_ROUNDOFF = 1e-12
 #: convergence, so it is trusted only for steps this small: the remaining error is then
 #: below ~1e-11 of the scale even at a slow linear rate (0.3 pm on a 30 mm feature).
 FIT_PREDICTED_STEP = 1e-11
+
+#: Relative asymmetry (and negative eigenvalue) allowed in a link's inertia tensor,
+#: relative to its largest entry: data typed from tables to 9-10 digits pass, a
+#: transposed or mistyped off-diagonal term does not.
+INERTIA_SYMMETRY = 1e-9
+
+#: The scale below which an inertia tensor counts as zero (a massless link, kg·m²),
+#: so the relative checks above never divide by zero.
+INERTIA_FLOOR = 1e-300
+
+#: Added to |R_ij| in the separating-axis test of two oriented boxes (Ericsson,
+#: Real-Time Collision Detection, 4.4.1): with parallel edges their cross product is
+#: near zero and round-off alone could report a separation. It widens each box by
+#: about 1e-12 of its size: touching boxes count as touching, not apart.
+SAT_PARALLEL = 1e-12
+
+#: A direction whose norm is within this of 1 is a unit vector to round-off and is kept
+#: as given (normalising it again would change its last bits on every round trip).
+UNIT_ROUNDOFF = 1e-15
