@@ -247,7 +247,12 @@ def stack_points(points: Sequence[ArrayLike], what: str = "points") -> Array:
     InvalidGeometryError
         On a wrong shape or non-finite values.
     """
-    array = np.asarray(points, dtype=float) if len(points) else np.zeros((0, 3))
+    try:
+        array = np.asarray(points, dtype=float) if len(points) else np.zeros((0, 3))
+    except (TypeError, ValueError):
+        raise InvalidGeometryError(
+            f"{what} must be a list of [x, y, z] triples of numbers; some are not"
+        ) from None
     if array.ndim != 2 or array.shape[1] != 3:
         raise InvalidGeometryError(
             f"{what} must be a list of [x, y, z] triples, got shape {array.shape}"

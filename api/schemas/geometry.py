@@ -1,0 +1,195 @@
+"""Stateless geometry: fits of probed points and frames from feature pairs."""
+
+from __future__ import annotations
+
+from typing import Any, Literal
+
+from pydantic import BaseModel, ConfigDict, Field
+
+from api.schemas.common import FiniteFloat, PoseOut, Strict, Vector3
+
+FeatureKind = Literal["plane", "line", "circle", "sphere", "cylinder", "point"]
+
+
+class FitRequest(Strict):
+    """Orthogonal (geometric) least-squares fit of one feature to probed points."""
+
+    kind: FeatureKind
+    points: list[Any] = Field(
+        description="Probe-centre positions [[x, y, z], ...] in metres (any frame).",
+        examples=[[[0, 0, 0], [1, 0, 0], [0, 1, 0], [1, 1, 0.001]]],
+    )
+    probe_radius: FiniteFloat = Field(default=0.0, ge=0.0, description="Stylus radius (m).")
+    material: Literal["outside", "inside"] = Field(
+        default="outside",
+        description="Material side: 'outside' for a boss, shaft or ball; 'inside' for a bore.",
+    )
+    outside_point: Vector3 | None = Field(
+        default=None, description="A point on the probe's side of a plane: orients its normal."
+    )
+    last_point_is_outside: bool = Field(
+        default=False,
+        description="The last point lies above the plane, orients it, and is not fitted.",
+    )
+
+
+class FitOut(BaseModel):
+    """The canonical geometry of the kind (plane: normal, offset, point; line and cylinder
+    axis: point, direction; circle: center, normal, radius; sphere: center, radius;
+    point: center) and the fit's quality."""
+
+    model_config = ConfigDict(extra="allow")
+
+    kind: FeatureKind
+    residuals: list[float] = Field(description="Per fitted point, in the order given (m).")
+    rms: float
+    max_abs_residual: float
+    n_points: int
+    covariance: list[list[float]] | None = None
+    covariance_parameters: list[str] = []
+    iterations: int = 0
+
+
+class FeaturePair(Strict):
+    kind: Literal["plane", "line", "point"]
+    nominal: dict[str, Any] = Field(description="Canonical geometry in the object frame.")
+    measured: dict[str, Any] = Field(description="Canonical geometry in the world frame.")
+
+
+class RegisterRequest(Strict):
+    """T_world_object from pairs of nominal and measured features."""
+
+    pairs: list[FeaturePair] = Field(min_length=1)
+    oriented: bool = Field(
+        default=True,
+        description="True: condition type C2 (signed directions used); false: C1 "
+        "(intersection points of the features are registered).",
+    )
+    method: Literal["orthogonal", "unconstrained"] = Field(
+        default="orthogonal",
+        description="'orthogonal' constrains R to a rotation (SVD); 'unconstrained' is the "
+        "linear least-squares T of document 001, 4.1.3.3, for comparison.",
+    )
+
+
+class RegisterOut(BaseModel):
+    model_config = ConfigDict(extra="allow")
+
+    pose: PoseOut = Field(description="T_world_object.")
+    rms: float
+    residuals: list[float]
+    orthogonality_error: float = Field(description="max |RᵀR − I| of the pose's rotation block.")
+    covariance: list[list[float]] | None = None
+
+
+# Document 000, Example 1: two spheres of radius 1 resting 3 above the table, 4 apart.
+FIXTURE_EXAMPLE = {
+    "known_plane": {"normal": [0, 0, 1], "offset": 0.0},
+    "elements": [
+        {"id": "s1", "type": "sphere", "radius": 1.0},
+        {"id": "s2", "type": "sphere", "radius": 1.0},
+    ],
+    "constraints": [
+        {"type": "distance", "between": ["s1", "known_plane"], "value": 3.0},
+        {"type": "distance", "between": ["s2", "known_plane"], "value": 3.0},
+        {"type": "distance", "between": ["s1", "s2"], "value": 4.0},
+    ],
+    "contacts": [
+        {"element": "s1", "probe": {"type": "point", "center": [1, 1, 4]}, "approach": [0, 0, -1]},
+        {"element": "s1", "probe": {"type": "sphere", "center": [2.25, 1, 3], "radius": 0.25}},
+        {
+            "element": "s2",
+            "probe": {"type": "line", "point": [2, 0, 0], "direction": [1, 0, 1], "radius": 0.0},
+        },
+    ],
+    "nominal": {"s2": {"center": [5, 1, 3]}},
+}
+
+
+GeometryValue = Vector3 | FiniteFloat
+
+
+class KnownPlane(Strict):
+    normal: Vector3
+    offset: FiniteFloat = 0.0
+
+
+class FixtureElement(Strict):
+    id: str = Field(min_length=1, max_length=128)
+    type: Literal["point", "sphere", "line", "cylinder", "plane"]
+    radius: FiniteFloat | None = Field(default=None, description="Spheres and cylinders (m).")
+
+
+class FixtureConstraint(Strict):
+    type: Literal["distance", "angle"]
+    between: list[str] = Field(min_length=2, max_length=2)
+    value: FiniteFloat | None = Field(default=None, description="A distance (m).")
+    degrees: FiniteFloat | None = Field(default=None, description="An angle, 0–90.")
+
+
+class Probe(Strict):
+    type: Literal["point", "sphere", "line", "plane"]
+    center: Vector3 | None = None
+    radius: FiniteFloat | None = None
+    point: Vector3 | None = None
+    direction: Vector3 | None = None
+    normal: Vector3 | None = None
+    offset: FiniteFloat | None = None
+
+
+class FixtureContact(Strict):
+    element: str
+    probe: Probe
+    approach: Vector3 | None = Field(
+        default=None, description="The probe's direction of motion at the contact."
+    )
+
+
+class FixtureRequest(Strict):
+    """Contacts and constraints of a referencing fixture relative to a known plane
+    (document 000). The solver checks what the types cannot (a 422 names the field)."""
+
+    model_config = ConfigDict(extra="forbid", json_schema_extra={"examples": [FIXTURE_EXAMPLE]})
+
+    known_plane: KnownPlane = Field(description="n·x + c = 0, the table.")
+    elements: list[FixtureElement] = Field(min_length=1)
+    constraints: list[FixtureConstraint] = []
+    contacts: list[FixtureContact]
+    nominal: dict[str, dict[str, GeometryValue]] | None = Field(
+        default=None, description="Expected geometry of some elements: selects a solution."
+    )
+    design: dict[str, dict[str, GeometryValue]] | None = Field(
+        default=None,
+        description="The elements' geometry in the fixture's own frame: each solution then "
+        "carries the fixture's pose T_world_fixture.",
+    )
+
+
+class FixtureStage(BaseModel):
+    model_config = ConfigDict(extra="allow")
+
+    elements: list[str]
+    equations: int
+    solutions_found: int
+    real_solutions: int
+
+
+class FixtureSolutionOut(BaseModel):
+    model_config = ConfigDict(extra="allow")
+
+    elements: dict[str, dict[str, Any]]
+    admissible: bool
+    singular: bool = Field(description="The equations' Jacobian is rank-deficient there.")
+    max_residual: float
+
+
+class FixtureOut(BaseModel):
+    solutions: list[FixtureSolutionOut] = Field(description="Every distinct real solution.")
+    selected: int | None = Field(description="The admissible solution nearest the nominal.")
+    stages: list[FixtureStage]
+
+
+class ContactSetCheckOut(BaseModel):
+    zero_dimensional: bool = Field(description="Whether the contact set locates the fixture.")
+    free_elements: list[str]
+    stages: list[list[str]]
