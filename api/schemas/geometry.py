@@ -153,7 +153,7 @@ class FixtureRequest(Strict):
 
     known_plane: KnownPlane = Field(description="n·x + c = 0, the table.")
     elements: list[FixtureElement] = Field(min_length=1)
-    constraints: list[FixtureConstraint] = []
+    constraints: list[FixtureConstraint] = Field(default_factory=list)
     contacts: list[FixtureContact]
     nominal: dict[str, dict[str, GeometryValue]] | None = Field(
         default=None, description="Expected geometry of some elements: selects a solution."
