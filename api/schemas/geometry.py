@@ -83,7 +83,7 @@ class RegisterOut(BaseModel):
 
 
 # Document 000, Example 1: two spheres of radius 1 resting 3 above the table, 4 apart.
-FIXTURE_EXAMPLE = {
+FIXTURE_EXAMPLE: dict[str, Any] = {
     "known_plane": {"normal": [0, 0, 1], "offset": 0.0},
     "elements": [
         {"id": "s1", "type": "sphere", "radius": 1.0},
