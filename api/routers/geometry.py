@@ -4,8 +4,12 @@ from __future__ import annotations
 
 from typing import Any
 
+import numpy as np
 import pydantic_core
-from fastapi import APIRouter, Response
+from fastapi import APIRouter, Request, Response
+from fastapi.exceptions import RequestValidationError
+from pydantic import ValidationError
+from starlette.concurrency import run_in_threadpool
 
 from api.schemas.common import Problem
 from api.schemas.geometry import (
@@ -19,6 +23,7 @@ from api.schemas.geometry import (
 )
 from rworld.calibration.fixture import check_contact_set, problem_from_dict, solve_fixture
 from rworld.calibration.register import pairs_from_dicts, register_features
+from rworld.errors import InvalidGeometryError
 from rworld.geometry.fitting import fit_feature
 from rworld.geometry.transforms import stack_points
 
@@ -34,22 +39,74 @@ def _json(body: dict[str, Any]) -> Response:
     return Response(pydantic_core.to_json(body), media_type="application/json")
 
 
+FIT_BODY = {
+    "required": True,
+    "content": {
+        "application/json": {"schema": FitRequest.model_json_schema()},
+        "application/octet-stream": {
+            "schema": {"type": "string", "format": "binary"},
+            "description": "Large point sets without JSON: N×3 little-endian float64, row "
+            "after row; the other fields (kind, probe_radius, material, outside_point as "
+            "'x,y,z', last_point_is_outside) go in the query string.",
+        },
+    },
+}
+
+
 @router.post(
     "/fit",
     response_model=FitOut,
     responses=INVALID,
     summary="Orthogonal least-squares fit of a feature to probed points",
+    openapi_extra={"requestBody": FIT_BODY},
 )
-def fit(body: FitRequest) -> Response:
-    result = fit_feature(
+async def fit(request: Request) -> Response:
+    # The body is parsed here rather than by FastAPI: JSON by pydantic's Rust parser
+    # (twice as fast as json.loads on 10⁵ points), binary straight into numpy.
+    raw = await request.body()
+    try:
+        if request.headers.get("content-type", "").startswith("application/octet-stream"):
+            body = FitRequest.model_validate(_query_fields(request))
+            points = points_from_bytes(raw)
+        else:
+            body = FitRequest.model_validate_json(raw)
+            points = stack_points(body.points)
+    except ValidationError as exc:
+        raise RequestValidationError(exc.errors(include_url=False)) from None
+    result = await run_in_threadpool(
+        fit_feature,
         body.kind,
-        stack_points(body.points),
+        points,
         probe_radius=body.probe_radius,
         material=body.material,
         outside_point=body.outside_point,
         last_point_is_outside=body.last_point_is_outside,
     )
     return _json(result.to_dict())
+
+
+def _query_fields(request: Request) -> dict[str, Any]:
+    fields: dict[str, Any] = dict(request.query_params)
+    fields["points"] = []
+    if "outside_point" in fields:
+        fields["outside_point"] = fields["outside_point"].split(",")
+    return fields
+
+
+def points_from_bytes(raw: bytes) -> np.ndarray:
+    """N×3 points from little-endian float64 bytes (row-major), finite.
+
+    Raises
+    ------
+    InvalidGeometryError
+        If the length is not a multiple of 24 bytes or a value is not finite.
+    """
+    if len(raw) % 24:
+        raise InvalidGeometryError(
+            f"a binary point body is N×3 little-endian float64 (24 bytes a point); "
+            f"got {len(raw)} bytes"
+        )
+    return stack_points(np.frombuffer(raw, dtype="<f8").reshape(-1, 3))
 
 
 @router.post(

@@ -141,3 +141,33 @@ def test_fixture_unknown_element_is_422(client):
     ]
     r = client.post("/api/v1/geometry/fixture/solve", json=body)
     assert r.status_code == 422 and "s9" in r.json()["detail"]
+
+
+def test_fit_takes_binary_points_with_parameters_in_the_query(client):
+    rng = np.random.default_rng(6)
+    P = plane_points(rng, n=200)
+    json_fit = client.post(
+        "/api/v1/geometry/fit",
+        json={"kind": "plane", "points": P.tolist(), "outside_point": [0, 0, 1]},
+    ).json()
+    binary = client.post(
+        "/api/v1/geometry/fit",
+        params={"kind": "plane", "outside_point": "0,0,1"},
+        content=P.astype("<f8").tobytes(),
+        headers={"content-type": "application/octet-stream"},
+    )
+    assert binary.status_code == 200, binary.text
+    assert binary.json() == json_fit
+    bad = client.post(
+        "/api/v1/geometry/fit",
+        params={"kind": "plane"},
+        content=b"\x00" * 25,
+        headers={"content-type": "application/octet-stream"},
+    )
+    assert bad.status_code == 422 and "24 bytes" in bad.json()["detail"]
+    missing = client.post(
+        "/api/v1/geometry/fit",
+        content=P.tobytes(),
+        headers={"content-type": "application/octet-stream"},
+    )
+    assert missing.status_code == 422 and missing.json()["code"] == "validation_error"
