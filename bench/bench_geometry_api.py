@@ -32,33 +32,33 @@ def run() -> list[Result]:
     P = sphere_cap(np.random.default_rng(1), N)
     body = json.dumps({"kind": "sphere", "points": P.tolist()}).encode()
     in_process = median_time(lambda: fit_feature("sphere", P), repeat=5)
-    with tempfile.TemporaryDirectory() as tmp:
-        with (
-            running_server(f"sqlite:///{Path(tmp) / 'g.db'}") as base,
-            httpx.Client(base_url=base, timeout=120) as http,
-        ):
-            headers = {"content-type": "application/json"}
+    with (
+        tempfile.TemporaryDirectory() as tmp,
+        running_server(f"sqlite:///{Path(tmp) / 'g.db'}") as base,
+        httpx.Client(base_url=base, timeout=120) as http,
+    ):
+        headers = {"content-type": "application/json"}
 
-            def call() -> None:
-                response = http.post("/api/v1/geometry/fit", content=body, headers=headers)
-                response.raise_for_status()
-                response.json()
+        def call() -> None:
+            response = http.post("/api/v1/geometry/fit", content=body, headers=headers)
+            response.raise_for_status()
+            response.json()
 
-            def call_binary() -> None:
-                response = http.post(
-                    "/api/v1/geometry/fit",
-                    params={"kind": "sphere"},
-                    content=P.astype("<f8").tobytes(),
-                    headers={"content-type": "application/octet-stream"},
-                )
-                response.raise_for_status()
-                response.json()
+        def call_binary() -> None:
+            response = http.post(
+                "/api/v1/geometry/fit",
+                params={"kind": "sphere"},
+                content=P.astype("<f8").tobytes(),
+                headers={"content-type": "application/octet-stream"},
+            )
+            response.raise_for_status()
+            response.json()
 
-            start = time.perf_counter()
-            call()
-            first = time.perf_counter() - start
-            over_http = median_time(call, repeat=5)
-            over_binary = median_time(call_binary, repeat=5)
+        start = time.perf_counter()
+        call()
+        first = time.perf_counter() - start
+        over_http = median_time(call, repeat=5)
+        over_binary = median_time(call_binary, repeat=5)
     return [
         Result(
             "sphere fit, 10⁵ points, POST /geometry/fit",

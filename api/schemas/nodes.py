@@ -6,7 +6,7 @@ from typing import Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field
 
-from api.schemas.common import FiniteFloat, PoseIn, PoseOut, Strict, Vector3
+from api.schemas.common import FiniteFloat, Matrix4, PoseIn, PoseOut, Strict, Vector3
 
 KindName = Literal["object", "device", "sensor", "frame"]
 AffixmentName = Literal["rigid", "nonrigid"]
@@ -36,6 +36,26 @@ class NodeProperties(Strict):
     range: FiniteFloat | None = None
     cells: list[int] | None = Field(default=None, min_length=2, max_length=2)
     segments: int | None = None
+    joints: list[dict[str, Any]] | None = Field(
+        default=None,
+        description="A device's joints: {name, type: revolute | prismatic, theta, alpha, a, s "
+        "(Denavit-Hartenberg: Rz(θ)·Tz(s)·Tx(a)·Rx(α)), limits: {position: [lo, hi], "
+        "velocity, acceleration, effort}} or, where DH cannot hold a joint, {origin: 4×4, "
+        "axis: [3]}.",
+    )
+    links: list[dict[str, Any]] | None = Field(
+        default=None, description="A device's links: {name, mass, center_of_mass, inertia}."
+    )
+    tcps: list[dict[str, Any]] | None = Field(
+        default=None,
+        description="A device's tool centre points: {name, pose: 4×4 relative to the last "
+        "link (or to 'link')}; each becomes a node '<device>.<name>'.",
+    )
+    base: Matrix4 | None = Field(default=None, description="Frame 0 in the device frame.")
+    base_link: str | None = None
+    joint_values: list[FiniteFloat] | None = Field(
+        default=None, description="A device's joint values at creation (rad, m)."
+    )
 
     def given(self) -> dict[str, Any]:
         """The properties actually sent (fields left out are not properties)."""

@@ -17,8 +17,15 @@ from sqlalchemy.orm import Session
 from api.persistence import repository as repo
 from api.schemas.common import pose_out
 from api.services.store import TreeCache, reading, reading_without_query, writing
-from rworld.errors import StaleVersionError
-from rworld.model.nodes import WORLD, NodeKind, merge_properties, properties_from_dict
+from rworld.errors import InputError, StaleVersionError
+from rworld.model.devices import device_parts
+from rworld.model.nodes import (
+    CHAIN_FIELDS,
+    WORLD,
+    NodeKind,
+    merge_properties,
+    properties_from_dict,
+)
 from rworld.model.tree import Node, WorldTree, new_node
 
 
@@ -89,20 +96,31 @@ def build_node(
     )
 
 
+def with_parts(nodes: Sequence[Node]) -> list[Node]:
+    """The nodes, each device followed by its link and TCP nodes."""
+    out: list[Node] = []
+    for node in nodes:
+        out.append(node)
+        out.extend(device_parts(node))
+    return out
+
+
 def create_node(session: Session, cache: TreeCache, world: str, node: Node) -> dict[str, Any]:
     with writing(session, cache, world) as view:
-        (added,) = view.tree.add(node)
-        repo.insert_nodes(session, view.world_id, [added])
-    return node_out(view.tree, added)
+        added = view.tree.add_many(with_parts([node]))
+        repo.insert_nodes(session, view.world_id, added)
+    return node_out(view.tree, added[0])
 
 
 def create_nodes(
     session: Session, cache: TreeCache, world: str, nodes: Sequence[Node]
 ) -> dict[str, Any]:
+    """Create nodes in one transaction; the answer lists the nodes asked for (a
+    device's links and TCPs are created with it and listed under its children)."""
     with writing(session, cache, world) as view:
-        added = view.tree.add_many(nodes)
+        added = view.tree.add_many(with_parts(nodes))
         repo.insert_nodes(session, view.world_id, added)
-    return {"nodes": [node_out(view.tree, n) for n in added], "revision": view.revision}
+    return {"nodes": [node_out(view.tree, n) for n in nodes], "revision": view.revision}
 
 
 def get_node(session: Session, cache: TreeCache, world: str, name: str) -> dict[str, Any]:
@@ -134,6 +152,12 @@ def patch_node(
         tree = view.tree
         node = tree.node(name)
         expect.check(node)
+        if node.kind is NodeKind.DEVICE and properties.keys() & (CHAIN_FIELDS | {"joint_values"}):
+            raise InputError(
+                f"a device's kinematics are fixed once created: set joint values with PUT "
+                f".../devices/{name}/joints; to change joints or links, delete and re-create "
+                f"{name!r}"
+            )
         merged = merge_properties(node.kind, node.properties, properties) if properties else None
         (final,) = tree.edit(name, merged, nominal_pose, pose)
         repo.update_nodes(session, view.world_id, [final])

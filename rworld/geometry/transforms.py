@@ -239,7 +239,7 @@ def matrix_rows(T: ArrayLike) -> list[list[float]]:
     return [[float(x) for x in row] for row in np.asarray(T, dtype=float)]
 
 
-def stack_points(points: Sequence[ArrayLike], what: str = "points") -> Array:
+def stack_points(points: Sequence[ArrayLike] | Array, what: str = "points") -> Array:
     """A list of 3-vectors as a finite (N, 3) array.
 
     Raises

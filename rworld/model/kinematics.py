@@ -57,7 +57,7 @@ from numpy.typing import ArrayLike
 from rworld.errors import InputError, InvalidGeometryError, NotFoundError
 from rworld.geometry import tolerance
 from rworld.geometry.transforms import Array, as_pose, finite_array
-from rworld.model.nodes import check_name
+from rworld.model.names import check_name
 
 #: Standard gravity (m/s²), pointing along −z of the base frame by default.
 STANDARD_GRAVITY = (0.0, 0.0, -9.80665)

@@ -12,7 +12,6 @@ converted to and from JSON-ready dicts for the service and the database.
 
 from __future__ import annotations
 
-import re
 from dataclasses import dataclass, fields
 from enum import StrEnum
 from typing import Any
@@ -21,11 +20,10 @@ import numpy as np
 
 from rworld.errors import InvalidGeometryError
 from rworld.geometry.transforms import Array, finite_array
+from rworld.model.kinematics import Chain, chain_from_dict, chain_to_dict, validate_joint_values
+from rworld.model.names import NAME_PATTERN, WORLD, check_name
 
-WORLD = "world"
-"""Name of the world root. It is not a node: it never moves and has no properties."""
-
-NAME_PATTERN = re.compile(r"^[A-Za-z0-9_][A-Za-z0-9_.\-]{0,127}$")
+__all__ = ["NAME_PATTERN", "WORLD", "check_name"]  # re-exported: the names of a world
 
 
 class NodeKind(StrEnum):
@@ -47,25 +45,6 @@ class SensorType(StrEnum):
     TACTILE = "tactile"
     PROXIMITY = "proximity"
     PRESENCE = "presence"
-
-
-def check_name(name: str, what: str = "node name") -> str:
-    """``name`` if it is a usable node name; the world root's name is reserved.
-
-    Raises
-    ------
-    InvalidGeometryError
-        If the name is empty, too long, uses characters outside ``[A-Za-z0-9_.-]``,
-        or is ``world``.
-    """
-    if not isinstance(name, str) or not NAME_PATTERN.match(name):
-        raise InvalidGeometryError(
-            f"{what} {name!r} is not valid: use 1-128 characters of letters, digits, "
-            "'_', '.' and '-', not starting with '.' or '-'"
-        )
-    if name == WORLD:
-        raise InvalidGeometryError(f"{what} 'world' is reserved for the world root; pick another")
-    return name
 
 
 def _vector(value: Any, what: str) -> Array:
@@ -217,7 +196,7 @@ class SensorProperties:
 
 @dataclass(frozen=True)
 class NoProperties:
-    """Frames carry no properties; devices' joints arrive with the devices issue."""
+    """No properties (a node's default before its kind's are known)."""
 
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> NoProperties:
@@ -227,20 +206,78 @@ class NoProperties:
         return {}
 
 
-Properties = ObjectProperties | SensorProperties | NoProperties
+@dataclass(frozen=True)
+class FrameProperties:
+    """A frame is a marked location; ``part_of`` names the device whose link or tool
+    centre point it is (its pose then follows the device's joints, not moves)."""
 
-_PROPERTY_TYPES: dict[
-    NodeKind, type[ObjectProperties] | type[SensorProperties] | type[NoProperties]
-] = {
+    part_of: str | None = None
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any]) -> FrameProperties:
+        part_of = data.get("part_of")
+        if part_of is not None and not isinstance(part_of, str):
+            raise InvalidGeometryError("part_of must be the name of a device")
+        return cls(part_of)
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"part_of": self.part_of}
+
+
+#: The fields of a device's chain (API.md, "Devices"); see ``chain_from_dict``.
+CHAIN_FIELDS = frozenset({"joints", "links", "tcps", "base", "base_link"})
+
+
+@dataclass(frozen=True)
+class DeviceProperties:
+    """A device: a serial chain of joints and links (document 001, sections 2-5) and
+    its joint values (radians, metres). ``chain`` is None for a device modelled as one
+    body. The chain's JSON form is :func:`rworld.model.kinematics.chain_from_dict`'s."""
+
+    chain: Chain | None = None
+    joint_values: tuple[float, ...] = ()
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any]) -> DeviceProperties:
+        chain_fields = {k: v for k, v in data.items() if k in CHAIN_FIELDS and v is not None}
+        if not chain_fields:
+            if data.get("joint_values"):
+                raise InvalidGeometryError("joint_values need joints: give the device's joints")
+            return cls()
+        if "joints" not in chain_fields:
+            raise InvalidGeometryError(f"a device with {sorted(chain_fields)} needs 'joints' too")
+        chain = chain_from_dict(chain_fields)
+        values = data.get("joint_values")
+        q = (0.0,) * chain.dof if values is None else validate_joint_values(chain, values)
+        return cls(chain, tuple(q))
+
+    def to_dict(self) -> dict[str, Any]:
+        if self.chain is None:
+            return {}
+        return {**chain_to_dict(self.chain), "joint_values": list(self.joint_values)}
+
+
+Properties = ObjectProperties | SensorProperties | DeviceProperties | FrameProperties | NoProperties
+PropertyType = (
+    type[ObjectProperties]
+    | type[SensorProperties]
+    | type[DeviceProperties]
+    | type[FrameProperties]
+    | type[NoProperties]
+)
+
+_PROPERTY_TYPES: dict[NodeKind, PropertyType] = {
     NodeKind.OBJECT: ObjectProperties,
     NodeKind.SENSOR: SensorProperties,
-    NodeKind.DEVICE: NoProperties,
-    NodeKind.FRAME: NoProperties,
+    NodeKind.DEVICE: DeviceProperties,
+    NodeKind.FRAME: FrameProperties,
 }
 
 
 def property_names(kind: NodeKind) -> set[str]:
     """The property fields a node of ``kind`` accepts."""
+    if kind is NodeKind.DEVICE:
+        return set(CHAIN_FIELDS) | {"joint_values"}
     return {f.name for f in fields(_PROPERTY_TYPES[kind])}
 
 

@@ -199,12 +199,22 @@ class WorldTree:
         """The root of ``name``'s rigid assembly.
 
         Walks up through rigid affixments and stops at a node whose own affixment
-        is non-rigid or whose parent is the world (the world never moves).
+        is non-rigid or whose parent is the world (the world never moves), or at a
+        link or TCP of a device (those move by the device's joints, not by moves).
         """
         node = self.node(name)
-        while node.affixment is Affixment.RIGID and node.parent != WORLD:
+        while node.affixment is Affixment.RIGID and node.parent != WORLD and not is_part(node):
             node = self._nodes[node.parent]
         return node.name
+
+    def _refuse_part(self, node: Node, action: str) -> None:
+        if is_part(node):
+            device = node.properties.part_of  # type: ignore[union-attr]
+            raise InputError(
+                f"cannot {action} {node.name!r}: it is a link or tool centre point of device "
+                f"{device!r} and follows its joints; set the joints "
+                f"(PUT .../devices/{device}/joints), or {action} the device itself"
+            )
 
     def path_between(self, a: str, b: str) -> tuple[list[str], list[str]]:
         """The path from ``a`` up to the lowest common ancestor and from there down to ``b``.
@@ -293,6 +303,15 @@ class WorldTree:
         target = as_pose(target)
         self._require(relative_to)
         root = self.rigid_root(name)
+        if is_part(self._nodes[root]):
+            holder = self._nodes[root]
+            if root == name:
+                self._refuse_part(holder, "move")
+            raise InputError(
+                f"cannot move {name!r}: it is held rigidly by {root!r}, a part of device "
+                f"{holder.properties.part_of!r}; set the device's joints to move it, or "  # type: ignore[union-attr]
+                "attach it non-rigidly first"
+            )
         if relative_to == root or (relative_to != WORLD and self.is_ancestor(root, relative_to)):
             raise InputError(
                 f"cannot move {name!r} relative to {relative_to!r}: {relative_to!r} moves with it "
@@ -325,6 +344,7 @@ class WorldTree:
         its current ``T_parent_name``. Unlike :meth:`move`, setting ``pose`` changes
         this node alone (its descendants follow), whatever its affixment."""
         node = self.node(name)
+        self._refuse_part(node, "edit")
         changes: dict[str, object] = {}
         if properties is not None:
             changes["properties"] = properties
@@ -353,6 +373,7 @@ class WorldTree:
             If ``parent`` is ``name`` or one of its descendants.
         """
         node = self.node(name)
+        self._refuse_part(node, "re-attach")
         self._require(parent)
         if parent == name or (parent != WORLD and self.is_ancestor(name, parent)):
             raise AffixmentCycleError(
@@ -388,8 +409,15 @@ class WorldTree:
         HasChildrenError
             If ``name`` has children and ``cascade`` is false.
         """
-        self.node(name)
-        kids = self._children.get(name, {})
+        node = self.node(name)
+        self._refuse_part(node, "delete")
+        # A device's own links and TCPs go with it; anything else affixed below blocks.
+        blocking = {d for d in self.descendants(name) if not is_part(self._nodes[d], name)}
+        kids = [
+            d
+            for d in self.descendants(name)
+            if d in blocking and self._nodes[d].parent not in blocking
+        ]
         if kids and not cascade:
             raise HasChildrenError(
                 f"{name!r} has {len(kids)} children ({', '.join(list(kids)[:5])}"
@@ -404,6 +432,17 @@ class WorldTree:
             self._children.pop(gone, None)
         self._bump()
         return removed
+
+    def replace_parts(self, nodes: list[Node]) -> list[Node]:
+        """Replace a device node and its parts in one change (a joint move)."""
+        for node in nodes:
+            old = self.node(node.name)
+            if old.parent != node.parent:
+                raise InputError(f"a joint move cannot re-parent {node.name!r}")
+        for node in nodes:
+            self._nodes[node.name] = node
+        self._bump()
+        return nodes
 
     # ----------------------------------------------------------------- helpers
     def _require(self, name: str) -> None:
@@ -427,6 +466,12 @@ class WorldTree:
         self.revision += 1
         # A new dict, not clear(): a reader holding the old one never sees a mix.
         self._world_poses = {WORLD: _IDENTITY}
+
+
+def is_part(node: Node, device: str | None = None) -> bool:
+    """Whether ``node`` is a link or TCP of ``device`` (of any device when None)."""
+    part_of = getattr(node.properties, "part_of", None)
+    return part_of is not None and (device is None or part_of == device)
 
 
 def _parents_first(nodes: list[Node]) -> list[Node]:

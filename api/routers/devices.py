@@ -1,0 +1,147 @@
+"""Devices (serial chains whose links are nodes) and sensors."""
+
+from __future__ import annotations
+
+from typing import Annotated, Any
+
+from fastapi import APIRouter, Query, Response, status
+
+from api.deps import CacheDep, SessionDep
+from api.routers.nodes import ERRORS
+from api.schemas.devices import (
+    DeviceOut,
+    DynamicsRequest,
+    Frame,
+    JacobianOut,
+    JointValues,
+    JointValuesOut,
+    SensorReadingOut,
+    TorquesOut,
+    UrdfImport,
+    WrenchRequest,
+)
+from api.schemas.nodes import NodeOut
+from api.services import devices as service
+
+router = APIRouter(prefix="/worlds/{world}", tags=["devices"])
+
+
+@router.get("/devices", response_model=list[DeviceOut], responses=ERRORS, summary="List devices")
+def list_devices(world: str, session: SessionDep, cache: CacheDep) -> list[dict[str, Any]]:
+    return service.list_devices(session, cache, world)
+
+
+@router.get(
+    "/devices/{name}", response_model=DeviceOut, responses=ERRORS, summary="A device's chain"
+)
+def get_device(world: str, name: str, session: SessionDep, cache: CacheDep) -> dict[str, Any]:
+    return service.get_device(session, cache, world, name)
+
+
+@router.get(
+    "/devices/{name}/joints",
+    response_model=JointValuesOut,
+    responses=ERRORS,
+    summary="A device's joint values",
+)
+def get_joints(world: str, name: str, session: SessionDep, cache: CacheDep) -> dict[str, Any]:
+    return service.get_joints(session, cache, world, name)
+
+
+@router.put(
+    "/devices/{name}/joints",
+    response_model=JointValuesOut,
+    responses=ERRORS,
+    summary="Set the joint values; links, TCPs and all affixed to them follow",
+)
+def set_joints(
+    world: str, name: str, body: JointValues, session: SessionDep, cache: CacheDep
+) -> dict[str, Any]:
+    return service.set_joints(session, cache, world, name, body.values)
+
+
+@router.get(
+    "/devices/{name}/jacobian",
+    response_model=JacobianOut,
+    responses=ERRORS,
+    summary="The geometric Jacobian (6×n) of a TCP at the current joint values",
+)
+def get_jacobian(
+    world: str,
+    name: str,
+    session: SessionDep,
+    cache: CacheDep,
+    tcp: Annotated[str | None, Query(description="A TCP's name (default: the flange)")] = None,
+    frame: Annotated[Frame, Query(description="Express it in the device base or the world")] = (
+        "base"
+    ),
+) -> dict[str, Any]:
+    return service.jacobian(session, cache, world, name, tcp, frame)
+
+
+@router.post(
+    "/devices/{name}/dynamics",
+    response_model=TorquesOut,
+    responses=ERRORS,
+    summary="Joint torques by recursive Newton-Euler for given motion and gravity",
+)
+def dynamics(
+    world: str, name: str, body: DynamicsRequest, session: SessionDep, cache: CacheDep
+) -> dict[str, Any]:
+    return service.dynamics(
+        session,
+        cache,
+        world,
+        name,
+        body.positions,
+        body.velocities,
+        body.accelerations,
+        body.gravity,
+    )
+
+
+@router.post(
+    "/devices/{name}/static-torques",
+    response_model=TorquesOut,
+    responses=ERRORS,
+    summary="Quasi-static joint torques for a wrench at a TCP (Jᵀ w)",
+)
+def static_torques(
+    world: str, name: str, body: WrenchRequest, session: SessionDep, cache: CacheDep
+) -> dict[str, Any]:
+    return service.static_torques(session, cache, world, name, body.wrench, body.tcp, body.frame)
+
+
+@router.post(
+    "/devices:import-urdf",
+    status_code=status.HTTP_201_CREATED,
+    response_model=NodeOut,
+    responses=ERRORS,
+    summary="Build a device from a URDF: links, joints, limits, inertials",
+)
+def import_urdf(
+    world: str, body: UrdfImport, session: SessionDep, cache: CacheDep, response: Response
+) -> dict[str, Any]:
+    node = service.import_urdf(
+        session,
+        cache,
+        world,
+        body.name,
+        body.urdf,
+        body.parent,
+        body.affixment,
+        None if body.pose is None else body.pose.to_array(),
+        body.joint_values,
+    )
+    response.headers["Location"] = f"/api/v1/worlds/{world}/devices/{node['name']}"
+    return node
+
+
+@router.get(
+    "/sensors/{name}/reading",
+    response_model=SensorReadingOut,
+    responses=ERRORS,
+    summary="A sensor's simulated reading by interference, and the objects that caused it",
+)
+def sensor_reading(world: str, name: str, session: SessionDep, cache: CacheDep) -> dict[str, Any]:
+    return service.sensor_reading(session, cache, world, name)

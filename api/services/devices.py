@@ -1,0 +1,205 @@
+"""Device and sensor services: joints, Jacobians, dynamics, URDF import, readings."""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Any
+
+import numpy as np
+from sqlalchemy.orm import Session
+
+from api.persistence import repository as repo
+from api.services.nodes import build_node, create_node
+from api.services.store import TreeCache, reading, writing
+from rworld.errors import InputError
+from rworld.model import devices, kinematics, sensing, urdf
+from rworld.model.nodes import NodeKind, ObjectProperties, SensorProperties
+from rworld.model.tree import WorldTree
+
+JACOBIAN_ROWS = ["vx", "vy", "vz", "wx", "wy", "wz"]
+
+
+def _device_out(tree: WorldTree, name: str) -> dict[str, Any]:
+    node = tree.node(name)
+    chain = devices.device_chain(node)
+    return {
+        "name": name,
+        "dof": chain.dof,
+        "joints": kinematics.chain_to_dict(chain)["joints"],
+        "values": list(devices.joint_values(tree, name)),
+        "links": [
+            {"name": link.name, "node": devices.part_name(name, link.name)} for link in chain.links
+        ],
+        "tcps": [{"name": t.name, "node": devices.part_name(name, t.name)} for t in chain.tcps],
+    }
+
+
+def list_devices(session: Session, cache: TreeCache, world: str) -> list[dict[str, Any]]:
+    with reading(session, cache, world) as view:
+        names = [
+            n.name
+            for n in view.tree
+            if n.kind is NodeKind.DEVICE and getattr(n.properties, "chain", None) is not None
+        ]
+        return [_device_out(view.tree, name) for name in names]
+
+
+def get_device(session: Session, cache: TreeCache, world: str, name: str) -> dict[str, Any]:
+    with reading(session, cache, world) as view:
+        return _device_out(view.tree, name)
+
+
+def _joints_out(tree: WorldTree, name: str, revision: int) -> dict[str, Any]:
+    chain = devices.device_chain(tree.node(name))
+    return {
+        "device": name,
+        "joints": [j.name for j in chain.joints],
+        "values": list(devices.joint_values(tree, name)),
+        "revision": revision,
+    }
+
+
+def get_joints(session: Session, cache: TreeCache, world: str, name: str) -> dict[str, Any]:
+    with reading(session, cache, world) as view:
+        return _joints_out(view.tree, name, view.revision)
+
+
+def set_joints(
+    session: Session, cache: TreeCache, world: str, name: str, values: list[float]
+) -> dict[str, Any]:
+    """Move the joints: the device row and its link rows are written, nothing else."""
+    with writing(session, cache, world) as view:
+        changed = devices.set_joint_values(view.tree, name, values)
+        repo.update_nodes(session, view.world_id, changed)
+    return _joints_out(view.tree, name, view.revision)
+
+
+def _base_rotation(tree: WorldTree, name: str) -> np.ndarray:
+    return tree.world_pose(name)[:3, :3]
+
+
+def jacobian(
+    session: Session, cache: TreeCache, world: str, name: str, tcp: str | None, frame: str
+) -> dict[str, Any]:
+    with reading(session, cache, world) as view:
+        node = view.tree.node(name)
+        chain = devices.device_chain(node)
+        J = kinematics.jacobian(chain, devices.joint_values(view.tree, name), tcp)
+        if frame == "world":
+            R = _base_rotation(view.tree, name)
+            J = np.vstack([R @ J[:3], R @ J[3:]])
+    return {
+        "device": name,
+        "tcp": tcp,
+        "frame": frame,
+        "rows": JACOBIAN_ROWS,
+        "jacobian": J.tolist(),
+    }
+
+
+def dynamics(
+    session: Session,
+    cache: TreeCache,
+    world: str,
+    name: str,
+    positions: list[float] | None,
+    velocities: list[float] | None,
+    accelerations: list[float] | None,
+    gravity_world: list[float],
+) -> dict[str, Any]:
+    with reading(session, cache, world) as view:
+        chain = devices.device_chain(view.tree.node(name))
+        q = devices.joint_values(view.tree, name) if positions is None else positions
+        zeros = [0.0] * chain.dof
+        g_base = _base_rotation(view.tree, name).T @ np.asarray(gravity_world, dtype=float)
+        tau = kinematics.inverse_dynamics(
+            chain, q, velocities or zeros, accelerations or zeros, g_base
+        )
+    return _torques_out(name, chain, tau)
+
+
+def static_torques(
+    session: Session,
+    cache: TreeCache,
+    world: str,
+    name: str,
+    wrench: list[float],
+    tcp: str | None,
+    frame: str,
+) -> dict[str, Any]:
+    with reading(session, cache, world) as view:
+        chain = devices.device_chain(view.tree.node(name))
+        w = np.asarray(wrench, dtype=float)
+        if frame == "world":
+            R_t = _base_rotation(view.tree, name).T
+            w = np.concatenate([R_t @ w[:3], R_t @ w[3:]])
+        tau = kinematics.static_torques(chain, devices.joint_values(view.tree, name), w, tcp)
+    return _torques_out(name, chain, tau)
+
+
+def _torques_out(name: str, chain: kinematics.Chain, tau: np.ndarray) -> dict[str, Any]:
+    return {
+        "device": name,
+        "joints": [j.name for j in chain.joints],
+        "torques": [float(t) for t in tau],
+        "effort_exceeded": list(kinematics.effort_violations(chain, tau)),
+    }
+
+
+def import_urdf(
+    session: Session,
+    cache: TreeCache,
+    world: str,
+    name: str,
+    text: str,
+    parent: str | None,
+    affixment: str,
+    pose: np.ndarray | None,
+    joint_values: list[float] | None,
+) -> dict[str, Any]:
+    """A device built from a URDF document: its chain exact, its links as nodes."""
+    chain = urdf.chain_from_urdf(text)
+    properties: dict[str, Any] = kinematics.chain_to_dict(chain)
+    if joint_values is not None:
+        properties["joint_values"] = joint_values
+    node = build_node(name, "device", parent, affixment, pose, None, properties)
+    return create_node(session, cache, world, node)
+
+
+def _reading_dict(result: sensing.Reading) -> dict[str, Any]:
+    body = dataclasses.asdict(result)
+    body.pop("objects", None)
+    if isinstance(result, sensing.TactileReading):
+        body["contact"] = result.contact
+        body["active"] = [list(row) for row in result.active]
+    return body
+
+
+def sensor_reading(session: Session, cache: TreeCache, world: str, name: str) -> dict[str, Any]:
+    """The sensor's reading by interference with the objects' bounding boxes.
+
+    The sensor's own mount (its ancestors) is left out: a probe always touches the
+    gripper it sits on.
+    """
+    with reading(session, cache, world) as view:
+        tree = view.tree
+        node = tree.node(name)
+        if not isinstance(node.properties, SensorProperties):
+            raise InputError(f"{name!r} is a {node.kind.value}, not a sensor")
+        mount = set(tree.ancestors(name))
+        scene = [
+            (n.name, tree.world_pose(n.name), n.properties.bounding_box)
+            for n in tree
+            if isinstance(n.properties, ObjectProperties)
+            and n.properties.bounding_box is not None
+            and n.name not in mount
+        ]
+        result = sensing.sensor_reading(tree.world_pose(name), node.properties, scene)
+        revision = view.revision
+    return {
+        "sensor": name,
+        "sensor_type": node.properties.sensor_type.value,
+        "reading": _reading_dict(result),
+        "objects": list(result.objects),
+        "revision": revision,
+    }
