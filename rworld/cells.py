@@ -44,6 +44,7 @@ from scipy.spatial.transform import Rotation
 from rworld.client import Client, Node, node_body
 from rworld.errors import InputError, NotFoundError
 from rworld.geometry import transforms as tf
+from rworld.model.devices import part_name
 from rworld.model.nodes import (
     WORLD,
     NodeKind,
@@ -365,7 +366,14 @@ def _node(doc: _Marked, path: Path, name: str, value: Any, units: tuple[float, f
             path + ("kind",),
             f"unknown kind {spec['kind']!r}; use one of {[k.value for k in NodeKind]}",
         ) from None
-    _check_keys(doc, path, spec, STRUCTURAL_KEYS | property_names(kind))
+    # A device's links and TCPs are made by the device itself, never written by hand.
+    _check_keys(doc, path, spec, STRUCTURAL_KEYS | (property_names(kind) - {"part_of"}))
+    if kind is NodeKind.DEVICE and "joints" in spec and units != (1.0, 1.0):
+        raise doc.error(
+            path + ("joints",),
+            f"device {name!r}: give a chain (joints, links, tcps, base) in metres and radians; "
+            "set units: {length: m, angle: rad} in this file (or put the device in its own)",
+        )
     try:
         check_name(name)
     except InputError as exc:
@@ -425,9 +433,30 @@ def load_cell(text: str, source: str = "cell.yaml") -> Cell:
     return cell
 
 
+def device_part_owners(world: WorldSpec) -> dict[str, str]:
+    """The link and TCP node names the file's devices will make, with their device."""
+    owners: dict[str, str] = {}
+    for spec in world.nodes.values():
+        if spec.kind != NodeKind.DEVICE.value or "joints" not in spec.properties:
+            continue
+        props = properties_from_dict(NodeKind.DEVICE, spec.properties)
+        chain = getattr(props, "chain", None)
+        if chain is not None:
+            for part in [*chain.links, *chain.tcps]:
+                owners[part_name(spec.name, part.name)] = spec.name
+    return owners
+
+
 def _check_tree(doc: _Marked, path: Path, world: WorldSpec) -> None:
+    parts = device_part_owners(world)
     for node in world.nodes.values():
-        if node.parent != WORLD and node.parent not in world.nodes:
+        if node.name in parts:
+            raise doc.error(
+                path + (node.name,),
+                f"{node.name!r} is a link or TCP of device "
+                f"{parts[node.name]!r}, which makes it; leave it out of the file",
+            )
+        if node.parent != WORLD and node.parent not in world.nodes and node.parent not in parts:
             raise doc.error(
                 path + (node.name, "parent"),
                 f"parent {node.parent!r} of {node.name!r} is not a node of world "
@@ -437,15 +466,19 @@ def _check_tree(doc: _Marked, path: Path, world: WorldSpec) -> None:
         seen = [node.name]
         current = node
         while current.parent != WORLD:
-            current = world.nodes[current.parent]
+            current = world.nodes[parts.get(current.parent, current.parent)]
             if current.name in seen:
                 cycle = " -> ".join([*seen[seen.index(current.name) :], current.name])
                 raise doc.error(path + (node.name, "parent"), f"the parents form a cycle: {cycle}")
             seen.append(current.name)
 
 
-def parents_first(nodes: Iterable[NodeSpec]) -> list[NodeSpec]:
-    """The nodes ordered so each parent precedes its children (file order otherwise)."""
+def parents_first(
+    nodes: Iterable[NodeSpec], parts: Mapping[str, str] | None = None
+) -> list[NodeSpec]:
+    """The nodes ordered so each parent precedes its children (file order otherwise);
+    a node on a device's link or TCP (``parts``: part node -> device) follows the device."""
+    parts = parts or {}
     by_name = {n.name: n for n in nodes}
     out: list[NodeSpec] = []
     placed = {WORLD}
@@ -453,8 +486,9 @@ def parents_first(nodes: Iterable[NodeSpec]) -> list[NodeSpec]:
     def place(node: NodeSpec) -> None:
         if node.name in placed:
             return
-        if node.parent in by_name:
-            place(by_name[node.parent])
+        parent = parts.get(node.parent, node.parent)
+        if parent in by_name:
+            place(by_name[parent])
         placed.add(node.name)
         out.append(node)
 
@@ -468,7 +502,7 @@ def parents_first(nodes: Iterable[NodeSpec]) -> list[NodeSpec]:
 class Action:
     """One change :func:`apply_plan` makes; ``describe`` is what ``--dry-run`` prints."""
 
-    op: str  # create_world | create | reparent | edit | delete
+    op: str  # create_world | create | reparent | edit | joints | delete
     world: str
     node: str | None
     describe: str
@@ -502,7 +536,8 @@ def plan(world: WorldSpec, current: Iterable[Node] | None) -> list[Action]:
     have = {n.name: n for n in current or ()}
     if current is None:
         actions.append(Action("create_world", world.name, None, f"create world {world.name}"))
-    new = [n for n in parents_first(world.nodes.values()) if n.name not in have]
+    parts = device_part_owners(world)
+    new = [n for n in parents_first(world.nodes.values(), parts) if n.name not in have]
     for spec in new:
         actions.append(
             Action(
@@ -512,7 +547,7 @@ def plan(world: WorldSpec, current: Iterable[Node] | None) -> list[Action]:
                 f"create {spec.kind} {spec.name} under {spec.parent}",
             )
         )
-    for spec in parents_first(world.nodes.values()):
+    for spec in parents_first(world.nodes.values(), parts):
         node = have.get(spec.name)
         if node is None:
             continue
@@ -547,6 +582,27 @@ def plan(world: WorldSpec, current: Iterable[Node] | None) -> list[Action]:
             edit["pose"] = wanted_current
             if "pose" not in changes:
                 changes.append("current pose")
+        if node.kind == "device" and node.properties.get("joints") is not None:
+            chain_now = {k: v for k, v in node.properties.items() if k != "joint_values"}
+            chain_file = {k: v for k, v in spec.properties.items() if k != "joint_values"}
+            if not _same_value(chain_now, chain_file):
+                raise CellFileError(
+                    f"line {spec.line}: device {spec.name!r} has other joints or links in "
+                    f"world {world.name!r} than in the file; a device's kinematics cannot "
+                    "change in place: delete it in the service first, then apply"
+                )
+            values = spec.properties.get("joint_values")
+            if values is not None and not _same_value(node.properties["joint_values"], values):
+                actions.append(
+                    Action(
+                        "joints",
+                        world.name,
+                        spec.name,
+                        f"set joints of {spec.name}",
+                        {"values": values},
+                    )
+                )
+            continue
         removed = [k for k in node.properties if k not in spec.properties]
         for key, value in spec.properties.items():
             if key not in node.properties or not _same_value(node.properties[key], value):
@@ -561,7 +617,8 @@ def plan(world: WorldSpec, current: Iterable[Node] | None) -> list[Action]:
                     "edit", world.name, spec.name, f"update {spec.name}: {', '.join(changes)}", edit
                 )
             )
-    extra = [n for n in have if n not in world.nodes]
+    # A device's links and TCPs are not in the file: they come and go with the device.
+    extra = [n for n in have if n not in world.nodes and not have[n].properties.get("part_of")]
     depth = {n: _depth(have, n) for n in extra}
     for name in sorted(extra, key=lambda n: -depth[n]):
         actions.append(Action("delete", world.name, name, f"delete {have[name].kind} {name}"))
@@ -629,6 +686,8 @@ def apply_plan(
                 pose=edit.pop("pose", None),
                 **edit,
             )
+        elif action.op == "joints":
+            client.set_joints(action.world, str(action.node), action.payload["values"])
         elif action.op == "delete":
             client.delete_node(action.world, str(action.node))
         if progress is not None:
@@ -656,7 +715,7 @@ def _pose_yaml(T: np.ndarray) -> dict[str, Any]:
 
 def world_as_dict(nodes: Iterable[Node]) -> dict[str, Any]:
     """The ``nodes:`` mapping of a world, parents first, poses exact (matrices, SI)."""
-    by_name = {n.name: n for n in nodes}
+    by_name = {n.name: n for n in nodes if not n.properties.get("part_of")}
     children: dict[str, list[str]] = {}
     for n in by_name.values():
         children.setdefault(n.parent, []).append(n.name)
@@ -666,6 +725,10 @@ def world_as_dict(nodes: Iterable[Node]) -> dict[str, Any]:
         name = stack.pop()
         ordered.append(by_name[name])
         stack.extend(reversed(children.get(name, [])))
+    # Nodes affixed to a device's links or TCPs (a grasped part) hang below parts,
+    # which the file leaves out: they follow, in the order the service lists them.
+    placed = {n.name for n in ordered}
+    ordered += [n for n in by_name.values() if n.name not in placed]
     out: dict[str, Any] = {}
     for n in ordered:
         entry: dict[str, Any] = {"kind": n.kind}

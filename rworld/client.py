@@ -343,3 +343,146 @@ class Client:
         """The nested tree: each node's name, kind, affixment, pose and children."""
         out: dict[str, Any] = self.request("GET", f"{self._world(world)}/tree")
         return out
+
+    # ------------------------------------------------------------------- devices
+    def devices(self, world: str) -> list[dict[str, Any]]:
+        """Every device with joints: its chain, joint values, link and TCP nodes."""
+        out: list[dict[str, Any]] = self.request("GET", f"{self._world(world)}/devices")
+        return out
+
+    def device(self, world: str, name: str) -> dict[str, Any]:
+        out: dict[str, Any] = self.request("GET", f"{self._world(world)}/devices/{name}")
+        return out
+
+    def joints(self, world: str, device: str) -> np.ndarray:
+        """The device's joint values (rad, m)."""
+        out = self.request("GET", f"{self._world(world)}/devices/{device}/joints")
+        return np.array(out["values"], dtype=float)
+
+    def set_joints(self, world: str, device: str, values: ArrayLike) -> np.ndarray:
+        """Move the joints; links, TCPs and everything affixed to them follow."""
+        body = {"values": np.asarray(values, dtype=float).tolist()}
+        out = self.request("PUT", f"{self._world(world)}/devices/{device}/joints", json=body)
+        return np.array(out["values"], dtype=float)
+
+    def jacobian(
+        self, world: str, device: str, tcp: str | None = None, frame: str = "base"
+    ) -> np.ndarray:
+        """The geometric Jacobian (6×n: linear rows, then angular) at the current joints."""
+        params = {"frame": frame, **({"tcp": tcp} if tcp else {})}
+        out = self.request("GET", f"{self._world(world)}/devices/{device}/jacobian", params=params)
+        return np.array(out["jacobian"], dtype=float)
+
+    def inverse_dynamics(
+        self,
+        world: str,
+        device: str,
+        velocities: ArrayLike | None = None,
+        accelerations: ArrayLike | None = None,
+        positions: ArrayLike | None = None,
+        gravity: ArrayLike = (0.0, 0.0, -9.80665),
+    ) -> np.ndarray:
+        """Joint torques (recursive Newton-Euler); gravity in the world frame."""
+        body: dict[str, Any] = {"gravity": list(map(float, np.asarray(gravity)))}
+        for key, value in (
+            ("velocities", velocities),
+            ("accelerations", accelerations),
+            ("positions", positions),
+        ):
+            if value is not None:
+                body[key] = np.asarray(value, dtype=float).tolist()
+        out = self.request("POST", f"{self._world(world)}/devices/{device}/dynamics", json=body)
+        return np.array(out["torques"], dtype=float)
+
+    def static_torques(
+        self,
+        world: str,
+        device: str,
+        wrench: ArrayLike,
+        tcp: str | None = None,
+        frame: str = "world",
+    ) -> np.ndarray:
+        """τ = Jᵀ w for a wrench [f, m] the tool exerts."""
+        body = {"wrench": np.asarray(wrench, dtype=float).tolist(), "tcp": tcp, "frame": frame}
+        out = self.request(
+            "POST", f"{self._world(world)}/devices/{device}/static-torques", json=body
+        )
+        return np.array(out["torques"], dtype=float)
+
+    def import_urdf(
+        self,
+        world: str,
+        name: str,
+        urdf: str,
+        parent: str | None = None,
+        pose: ArrayLike | None = None,
+        affixment: str = "rigid",
+    ) -> Node:
+        """Build a device from a URDF document (its links become ``<name>.<link>``)."""
+        body: dict[str, Any] = {
+            "name": name,
+            "urdf": urdf,
+            "parent": parent,
+            "affixment": affixment,
+        }
+        if pose is not None:
+            body["pose"] = pose_body(pose)
+        return Node.from_json(
+            self.request("POST", f"{self._world(world)}/devices:import-urdf", json=body)
+        )
+
+    def sensor_reading(self, world: str, sensor: str) -> dict[str, Any]:
+        """A sensor's simulated reading and the objects that caused it."""
+        out: dict[str, Any] = self.request("GET", f"{self._world(world)}/sensors/{sensor}/reading")
+        return out
+
+    # ------------------------------------------------------------------ geometry
+    def fit(
+        self,
+        kind: str,
+        points: ArrayLike,
+        probe_radius: float = 0.0,
+        material: str = "outside",
+        outside_point: ArrayLike | None = None,
+        last_point_is_outside: bool = False,
+    ) -> dict[str, Any]:
+        """Orthogonal least-squares fit; the points travel as binary float64 (fast)."""
+        P = np.ascontiguousarray(points, dtype="<f8")
+        params: dict[str, Any] = {
+            "kind": kind,
+            "probe_radius": probe_radius,
+            "material": material,
+            "last_point_is_outside": str(last_point_is_outside).lower(),
+        }
+        if outside_point is not None:
+            params["outside_point"] = ",".join(repr(float(x)) for x in np.ravel(outside_point))
+        out: dict[str, Any] = self.request(
+            "POST",
+            "/geometry/fit",
+            params=params,
+            content=P.tobytes(),
+            headers={"content-type": "application/octet-stream"},
+        )
+        return out
+
+    def register(
+        self,
+        pairs: Iterable[Mapping[str, Any]],
+        oriented: bool = True,
+        method: str = "orthogonal",
+    ) -> dict[str, Any]:
+        """T_world_object from (kind, nominal, measured) feature pairs; ``pose`` as 4×4."""
+        body = {"pairs": list(pairs), "oriented": oriented, "method": method}
+        out: dict[str, Any] = self.request("POST", "/geometry/register", json=body)
+        out["pose"] = matrix_of(out["pose"])
+        return out
+
+    def solve_fixture(self, problem: Mapping[str, Any]) -> dict[str, Any]:
+        """Every real solution of a fixture's contact set (document 000)."""
+        out: dict[str, Any] = self.request("POST", "/geometry/fixture/solve", json=dict(problem))
+        return out
+
+    def check_fixture(self, problem: Mapping[str, Any]) -> dict[str, Any]:
+        """Whether a planned contact set locates the fixture, before probing."""
+        out: dict[str, Any] = self.request("POST", "/geometry/fixture/check", json=dict(problem))
+        return out

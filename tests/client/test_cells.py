@@ -190,3 +190,45 @@ def test_bad_files_name_the_line(case):
     message = str(caught.value)
     assert message.startswith(f"cell.yaml:{line}:"), message
     assert words in message, message
+
+
+DEVICE_CELL = """\
+version: 1
+units: {length: m, angle: rad}
+worlds:
+  {world}:
+    nodes:
+      arm:
+        kind: device
+        pose: {position: [0, 0, 0.5], quaternion: [0, 0, 0, 1]}
+        joints:
+          - {name: j1, type: revolute, a: 0.5, limits: {position: [-3, 3]}}
+          - {name: j2, type: revolute, a: 0.4, limits: {position: [-2, 2]}}
+        tcps:
+          - {name: tool, pose: [[1, 0, 0, 0.1], [0, 1, 0, 0], [0, 0, 1, 0], [0, 0, 0, 1]]}
+        joint_values: [0.5, -0.5]
+      part:
+        kind: object
+        parent: arm.tool
+        pose: {position: [0, 0, 0.05], quaternion: [0, 0, 0, 1]}
+"""
+
+
+def test_a_device_and_a_part_it_holds(rw, world):
+    text = DEVICE_CELL.replace("{world}", world)
+    assert apply_text(rw, text) == [
+        f"create world {world}",
+        "create device arm under world",
+        "create object part under arm.tool",
+    ]
+    np.testing.assert_allclose(rw.joints(world, "arm"), [0.5, -0.5])
+    assert apply_text(rw, text) == []
+    exported = export_cell(rw, [world])
+    assert "arm.j1_link" not in exported  # links come with the device, not the file
+    assert apply_text(rw, exported) == [] and export_cell(rw, [world]) == exported
+    moved = text.replace("joint_values: [0.5, -0.5]", "joint_values: [0.1, 0.2]")
+    assert apply_text(rw, moved) == ["set joints of arm"]
+    np.testing.assert_allclose(rw.joints(world, "arm"), [0.1, 0.2])
+    millimetres = text.replace("units: {length: m, angle: rad}", "units: {length: mm, angle: deg}")
+    with pytest.raises(CellFileError, match="metres and radians"):
+        load_cell(millimetres)

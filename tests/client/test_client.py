@@ -97,3 +97,40 @@ def test_connection_errors_are_retried_then_raised():
         pytest.raises(httpx2.ConnectError),
     ):
         rw.health()
+
+
+def test_devices_sensors_and_geometry_through_the_client(rw):
+    from api.schemas.geometry import FIXTURE_EXAMPLE
+    from tests.api.test_devices import PLANAR_ARM, URDF
+
+    w = fresh_world(rw)
+    arm = {k: v for k, v in PLANAR_ARM.items() if k not in ("name", "kind", "pose")}
+    rw.create_node(w, "arm", "device", pose=T(0, 0, 0.5), **arm)
+    assert [p["node"] for p in rw.device(w, "arm")["links"]] == ["arm.upper", "arm.fore"]
+    np.testing.assert_allclose(rw.set_joints(w, "arm", [np.pi / 2, 0]), [np.pi / 2, 0])
+    np.testing.assert_allclose(rw.joints(w, "arm"), [np.pi / 2, 0])
+    np.testing.assert_allclose(rw.pose(w, "arm.tool")[:3, 3], [0, 1.0, 0.5], atol=1e-12)
+    assert rw.jacobian(w, "arm", tcp="tool").shape == (6, 2)
+    assert rw.inverse_dynamics(w, "arm", velocities=[0.1, 0]).shape == (2,)
+    assert rw.static_torques(w, "arm", [0, 0, -1, 0, 0, 0], tcp="tool").shape == (2,)
+    assert [d["name"] for d in rw.devices(w)] == ["arm"]
+    two = rw.import_urdf(w, "two", URDF, pose=T(2, 0, 0))
+    assert two.kind == "device" and two.children == ["two.l1"]
+    rw.create_node(
+        w, "probe", "sensor", "arm.tool", sensor_type="touch", box={"size": [0.02, 0.02, 0.02]}
+    )
+    rw.create_node(w, "block", "object", pose=T(0, 1, 0.5), bounding_box={"size": [0.1] * 3})
+    assert rw.sensor_reading(w, "probe")["objects"] == ["block"]
+
+    rng = np.random.default_rng(2)
+    P = np.c_[rng.uniform(-1, 1, (30, 2)), np.full(30, 0.25)]
+    fit = rw.fit("plane", P, outside_point=[0, 0, 1])
+    np.testing.assert_allclose(fit["normal"], [0, 0, 1], atol=1e-12)
+    pairs = [
+        {"kind": "point", "nominal": {"center": c}, "measured": {"center": c}}
+        for c in ([0, 0, 0], [1, 0, 0], [0, 1, 0])
+    ]
+    np.testing.assert_allclose(rw.register(pairs, oriented=False)["pose"], np.eye(4), atol=1e-12)
+    solved = rw.solve_fixture(FIXTURE_EXAMPLE)
+    assert solved["selected"] is not None and len(solved["solutions"]) == 2
+    assert rw.check_fixture(FIXTURE_EXAMPLE)["zero_dimensional"] is True
