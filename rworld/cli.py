@@ -245,6 +245,75 @@ def cmd_pose(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+def cmd_import_urdf(args: argparse.Namespace) -> int:
+    from rworld.errors import InputError
+
+    path = Path(args.file)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except OSError as exc:
+        raise InputError(f"cannot read {path}: {exc.strerror}") from None
+    name = args.name or path.stem
+    with _client(args) as client:
+        world = _choose_world(client, args.world)
+        node = client.import_urdf(world, name, text, parent=args.parent)
+        device = client.device(world, node.name)
+    if args.json:
+        _print_json(device)
+        return EXIT_OK
+    print(
+        f"{world}: device {node.name} with {device['dof']} joints "
+        f"({', '.join(j['name'] for j in device['joints'])}); "
+        f"links {', '.join(p['node'] for p in device['links'])}"
+        + (f"; TCPs {', '.join(p['node'] for p in device['tcps'])}" if device["tcps"] else "")
+    )
+    return EXIT_OK
+
+
+def cmd_solve_fixture(args: argparse.Namespace) -> int:
+    import yaml
+    from rich.console import Console
+    from rich.table import Table
+
+    from rworld.errors import InputError
+
+    path = Path(args.file)
+    try:
+        problem = yaml.safe_load(path.read_text(encoding="utf-8"))
+    except OSError as exc:
+        raise InputError(f"cannot read {path}: {exc.strerror}") from None
+    except yaml.YAMLError as exc:
+        raise InputError(f"{path}: not valid YAML or JSON: {exc}") from None
+    with _client(args) as client:
+        out = client.solve_fixture(problem)
+    if args.json:
+        _print_json(out)
+        return EXIT_OK
+    table = Table("#", "element", "geometry", "admissible", "singular", "max residual")
+    for i, solution in enumerate(out["solutions"]):
+        mark = " ◀" if i == out["selected"] else ""
+        for j, (element, geometry) in enumerate(solution["elements"].items()):
+            text = ", ".join(
+                f"{k} {[round(v, 6) for v in g] if isinstance(g, list) else round(g, 6)}"
+                for k, g in geometry.items()
+            )
+            table.add_row(
+                f"{i}{mark}" if j == 0 else "",
+                element,
+                text,
+                str(solution["admissible"]) if j == 0 else "",
+                str(solution["singular"]) if j == 0 else "",
+                f"{solution['max_residual']:.1e}" if j == 0 else "",
+            )
+    Console().print(table)
+    stages = "; ".join(
+        f"{'+'.join(s['elements'])}: {s['real_solutions']} real of {s['solutions_found']}"
+        for s in out["stages"]
+    )
+    Console().print(f"stages: {stages}")
+    return EXIT_OK
+
+
 def cmd_schema(args: argparse.Namespace) -> int:
     from rworld.cells import SCHEMA
 
@@ -319,6 +388,20 @@ def build_parser() -> argparse.ArgumentParser:
     pose.add_argument("--relative-to", default="world", help="the frame to express it in")
     pose.add_argument("--units", default="m,rad", help="LENGTH,ANGLE: m|mm and rad|deg")
     pose.set_defaults(handler=cmd_pose)
+
+    urdf_cmd = commands.add_parser(
+        "import-urdf", parents=[remote, world_opt], help="build a device from a URDF file"
+    )
+    urdf_cmd.add_argument("file", help="the URDF file")
+    urdf_cmd.add_argument("--name", help="the device's node name (default: the file's stem)")
+    urdf_cmd.add_argument("--parent", help="the node it is mounted on (default: the world)")
+    urdf_cmd.set_defaults(handler=cmd_import_urdf)
+
+    fixture_cmd = commands.add_parser(
+        "solve-fixture", parents=[remote], help="every real solution of a fixture contact set"
+    )
+    fixture_cmd.add_argument("file", help="the problem as YAML or JSON (API.md's request body)")
+    fixture_cmd.set_defaults(handler=cmd_solve_fixture)
 
     schema = commands.add_parser("schema", help="print the cell file's JSON Schema")
     schema.set_defaults(handler=cmd_schema)

@@ -79,3 +79,30 @@ def test_exit_codes_mean_something(server, tmp_path: Path):
     assert unreachable.returncode == 3 and "cannot reach the service" in unreachable.stderr
     usage = rworld("pose")
     assert usage.returncode == 2
+
+
+def test_import_urdf_and_solve_fixture(server, tmp_path: Path):
+    import yaml
+
+    from api.schemas.geometry import FIXTURE_EXAMPLE
+    from tests.api.test_devices import URDF
+
+    rworld("apply", str(_world_file(tmp_path, "clidevices")), url=server)
+    urdf = tmp_path / "two.urdf"
+    urdf.write_text(URDF)
+    out = rworld("import-urdf", str(urdf), "-w", "clidevices", "--json", url=server)
+    assert out.returncode == 0, out.stderr
+    assert json.loads(out.stdout)["dof"] == 2
+    problem = tmp_path / "contacts.yaml"
+    problem.write_text(yaml.safe_dump(FIXTURE_EXAMPLE))
+    solved = rworld("solve-fixture", str(problem), "--json", url=server)
+    assert solved.returncode == 0, solved.stderr
+    assert len(json.loads(solved.stdout)["solutions"]) == 2
+    table = rworld("solve-fixture", str(problem), url=server).stdout
+    assert "s2" in table and "◀" in table
+
+
+def _world_file(tmp_path: Path, name: str) -> Path:
+    path = tmp_path / f"{name}.yaml"
+    path.write_text(f"version: 1\nworlds:\n  {name}:\n    nodes: {{}}\n")
+    return path
