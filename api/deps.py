@@ -2,16 +2,19 @@
 
 from __future__ import annotations
 
-from collections.abc import Iterator
-from typing import Annotated
+from collections.abc import AsyncIterator, Callable
+from typing import Annotated, Any, TypeVar
 
 from fastapi import Depends, Header, Request
 from sqlalchemy.orm import Session
+from starlette.concurrency import run_in_threadpool
 
 from api.services.store import TreeCache
 
 
-def get_session(request: Request) -> Iterator[Session]:
+async def get_session(request: Request) -> AsyncIterator[Session]:
+    # async: making a Session does no I/O (it connects on first use, in the endpoint's
+    # worker thread), so it need not cost every request a hop to the thread pool.
     session = request.app.state.sessionmaker()
     try:
         yield session
@@ -25,9 +28,26 @@ async def get_cache(request: Request) -> TreeCache:
     return cache
 
 
+T = TypeVar("T")
+
 SessionDep = Annotated[Session, Depends(get_session)]
 CacheDep = Annotated[TreeCache, Depends(get_cache)]
 IfMatch = Annotated[
     str | None,
     Header(description="The node's ETag (its version) from a GET; a stale one is a 412."),
 ]
+
+
+async def in_worker(request: Request, service: Callable[..., T], *args: Any) -> T:
+    """Run ``service(session, cache, *args)`` in one worker thread with its own session.
+
+    The hot endpoints are ``async`` and call this: one hop to the thread pool for
+    the database work, where a plain ``def`` endpoint costs FastAPI two (the call
+    and the response's serialisation).
+    """
+
+    def call() -> T:
+        with request.app.state.sessionmaker() as session:
+            return service(session, request.app.state.tree_cache, *args)
+
+    return await run_in_threadpool(call)

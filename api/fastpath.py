@@ -7,6 +7,9 @@ middleware answers it directly from the cache; everything else, including every
 error and every lookup that needs the database, falls through to the documented
 FastAPI route, which gives the same answer the slow way. Routing and parameter
 solving were two thirds of a lookup's time in FastAPI; here they are a split.
+On SQLite, a lookup just after a change checks the world's revision here too
+(a local read), unless a writer of this process holds the world: then it waits
+in the route's worker thread, never on the event loop.
 """
 
 from __future__ import annotations
@@ -17,6 +20,7 @@ import pydantic_core
 from starlette.types import ASGIApp, Receive, Scope, Send
 
 from api.services import nodes as service
+from api.services.store import WorldBusy
 from rworld.errors import RworldError
 
 _HEADERS = [(b"content-type", b"application/json")]
@@ -55,9 +59,17 @@ class PoseLookupFastPath:
             values = parse_qs(query.decode("latin-1")).get("relative_to")
             if values:
                 relative_to = values[-1]  # FastAPI also takes the last of repeated values
-        cache = scope["app"].state.tree_cache
+        state = scope["app"].state
+        cache = state.tree_cache
         try:
             found = service.lookup_pose_cached(cache, parts[0], parts[2], relative_to)
-        except RworldError:
-            return None  # the route answers errors, as problem details
+            if found is None and cache.probe is not None:
+                # SQLite, after a change: the revision check is a local read of a few
+                # tens of microseconds, cheaper here than a hop to the thread pool.
+                with state.sessionmaker() as session:
+                    found = service.lookup_pose(
+                        session, cache, parts[0], parts[2], relative_to, blocking=False
+                    )
+        except (RworldError, WorldBusy):
+            return None  # the route answers errors (as problem details) and waits on writers
         return None if found is None else pydantic_core.to_json(found)

@@ -6,7 +6,7 @@ from collections.abc import Iterable
 from dataclasses import dataclass
 from datetime import datetime
 
-from sqlalchemy import delete, func, insert, select, update
+from sqlalchemy import bindparam, delete, func, insert, select, update
 from sqlalchemy.orm import Session
 
 from api.persistence.mappers import node_from_values, node_values
@@ -57,6 +57,22 @@ def world_revision(session: Session, name: str) -> tuple[int, int]:
     return row[0], row[1]
 
 
+_WORLD_TABLE = WorldRow.__table__
+# One statement (UPDATE ... RETURNING, SQLite >= 3.35 and PostgreSQL), compiled once.
+_CLAIM_WORLD = (
+    update(_WORLD_TABLE)
+    .where(_WORLD_TABLE.c.name == bindparam("world_name"))
+    .values(revision=_WORLD_TABLE.c.revision + 1, updated_at=bindparam("now"))
+    .returning(
+        _WORLD_TABLE.c.id,
+        _WORLD_TABLE.c.name,
+        _WORLD_TABLE.c.revision,
+        _WORLD_TABLE.c.created_at,
+        _WORLD_TABLE.c.updated_at,
+    )
+)
+
+
 def claim_world(session: Session, name: str) -> WorldRecord:
     """Increment the world's revision first thing in a write transaction.
 
@@ -64,14 +80,10 @@ def claim_world(session: Session, name: str) -> WorldRecord:
     (PostgreSQL), so writers to one world are serialised and no update is lost;
     a refused request rolls the increment back.
     """
-    result = session.execute(
-        update(WorldRow)
-        .where(WorldRow.name == name)
-        .values(revision=WorldRow.revision + 1, updated_at=utcnow())
-    )
-    if result.rowcount == 0:  # type: ignore[attr-defined]
+    row = session.execute(_CLAIM_WORLD, {"world_name": name, "now": utcnow()}).one_or_none()
+    if row is None:
         raise NotFoundError(f"no world {name!r}; create it with POST /api/v1/worlds")
-    return find_world(session, name)
+    return WorldRecord(*row)
 
 
 def list_worlds(session: Session) -> list[tuple[WorldRecord, int]]:
@@ -138,14 +150,39 @@ def insert_nodes(session: Session, world_id: int, nodes: Iterable[Node]) -> None
         session.execute(insert(NodeRow), values)
 
 
+_NODE_TABLE = NodeRow.__table__
+# One compiled statement for every node update, run as an executemany: a joint
+# move writes its device and link rows in one round of the driver.
+_UPDATE_NODE = (
+    update(_NODE_TABLE)
+    .where(_NODE_TABLE.c.world_id == bindparam("key_world"))
+    .where(_NODE_TABLE.c.name == bindparam("key_name"))
+    .values(
+        {
+            c: bindparam(c)
+            for c in (
+                "parent_name",
+                "kind",
+                "affixment",
+                "pose",
+                "nominal_pose",
+                "properties",
+                "version",
+                "updated_at",
+            )
+        }
+    )
+)
+
+
 def update_nodes(session: Session, world_id: int, nodes: Iterable[Node]) -> None:
-    """Write the stored state of changed nodes, one UPDATE per node."""
+    """Write the stored state of changed nodes (one executemany UPDATE)."""
+    rows = []
     for node in nodes:
-        session.execute(
-            update(NodeRow)
-            .where(NodeRow.world_id == world_id, NodeRow.name == node.name)
-            .values(**node_values(node))
-        )
+        values = node_values(node)
+        rows.append({"key_world": world_id, "key_name": values.pop("name"), **values})
+    if rows:
+        session.execute(_UPDATE_NODE, rows)
 
 
 def delete_node(session: Session, world_id: int, name: str) -> None:

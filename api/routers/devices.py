@@ -4,9 +4,9 @@ from __future__ import annotations
 
 from typing import Annotated, Any
 
-from fastapi import APIRouter, Query, Response, status
+from fastapi import APIRouter, Query, Request, Response, status
 
-from api.deps import CacheDep, SessionDep
+from api.deps import CacheDep, SessionDep, in_worker
 from api.routers.nodes import ERRORS
 from api.schemas.devices import (
     DeviceOut,
@@ -44,8 +44,8 @@ def get_device(world: str, name: str, session: SessionDep, cache: CacheDep) -> d
     responses=ERRORS,
     summary="A device's joint values",
 )
-def get_joints(world: str, name: str, session: SessionDep, cache: CacheDep) -> dict[str, Any]:
-    return service.get_joints(session, cache, world, name)
+async def get_joints(world: str, name: str, request: Request) -> dict[str, Any]:
+    return await in_worker(request, service.get_joints, world, name)
 
 
 @router.put(
@@ -54,10 +54,8 @@ def get_joints(world: str, name: str, session: SessionDep, cache: CacheDep) -> d
     responses=ERRORS,
     summary="Set the joint values; links, TCPs and all affixed to them follow",
 )
-def set_joints(
-    world: str, name: str, body: JointValues, session: SessionDep, cache: CacheDep
-) -> dict[str, Any]:
-    return service.set_joints(session, cache, world, name, body.values)
+async def set_joints(world: str, name: str, body: JointValues, request: Request) -> dict[str, Any]:
+    return await in_worker(request, service.set_joints, world, name, body.values)
 
 
 @router.get(

@@ -243,9 +243,14 @@ def _lookup(tree: WorldTree, name: str, relative_to: str) -> dict[str, Any]:
 
 
 def lookup_pose(
-    session: Session, cache: TreeCache, world: str, name: str, relative_to: str
+    session: Session,
+    cache: TreeCache,
+    world: str,
+    name: str,
+    relative_to: str,
+    blocking: bool = True,
 ) -> dict[str, Any]:
-    with reading(session, cache, world) as view:
+    with reading(session, cache, world, blocking) as view:
         return _lookup(view.tree, name, relative_to)
 
 

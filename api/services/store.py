@@ -111,16 +111,32 @@ class TreeCache:
         self._verified = {k: v for k, v in self._verified.items() if v[0] != world_id}
 
 
+class WorldBusy(Exception):
+    """A non-blocking read found the world's tree being written in this process."""
+
+
 @contextmanager
-def reading(session: Session, cache: TreeCache, world_name: str) -> Iterator[WorldView]:
-    """A consistent read of one world's tree (no write, no commit)."""
+def reading(
+    session: Session, cache: TreeCache, world_name: str, blocking: bool = True
+) -> Iterator[WorldView]:
+    """A consistent read of one world's tree (no write, no commit).
+
+    With ``blocking=False`` it raises :class:`WorldBusy` instead of waiting for a
+    writer of this process (the event loop must never wait on a worker thread).
+    """
     # The token is read before the revision: a commit in between only costs a re-check.
     token = cache.probe.token() if cache.probe else None
     world_id, revision = repo.world_revision(session, world_name)
-    with cache.lock(world_id):
+    lock = cache.lock(world_id)
+    if not lock.acquire(blocking=blocking):
+        session.rollback()
+        raise WorldBusy(world_name)
+    try:
         tree = cache.fresh(session, world_id, revision)
         cache.mark_verified(world_name, world_id, token)
         yield WorldView(world_id, tree, revision)
+    finally:
+        lock.release()
     session.rollback()  # end the read transaction; nothing was written
 
 

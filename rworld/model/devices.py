@@ -107,7 +107,7 @@ def set_joint_values(tree: WorldTree, device: str, q: ArrayLike) -> list[Node]:
     values = validate_joint_values(chain, q)
     props = node.properties
     assert isinstance(props, DeviceProperties)
-    changed = [node.changed(properties=DeviceProperties(chain, tuple(values)))]
+    changed = [node.changed(properties=props.moved(tuple(values)))]
     for link, T in zip(chain.links, link_poses(chain, values), strict=True):
         part = tree.node(part_name(device, link.name))
         changed.append(part.changed(pose=T, nominal_pose=T))

@@ -12,7 +12,7 @@ converted to and from JSON-ready dicts for the service and the database.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, fields
+from dataclasses import dataclass, field, fields
 from enum import StrEnum
 from typing import Any
 
@@ -236,6 +236,12 @@ class DeviceProperties:
 
     chain: Chain | None = None
     joint_values: tuple[float, ...] = ()
+    #: The chain's JSON form, made once: a joint move re-writes only the values.
+    chain_json: dict[str, Any] | None = field(default=None, compare=False, repr=False)
+
+    def moved(self, joint_values: tuple[float, ...]) -> DeviceProperties:
+        """The same device at other joint values (validated by the caller)."""
+        return DeviceProperties(self.chain, joint_values, self.chain_json)
 
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> DeviceProperties:
@@ -249,12 +255,13 @@ class DeviceProperties:
         chain = chain_from_dict(chain_fields)
         values = data.get("joint_values")
         q = (0.0,) * chain.dof if values is None else validate_joint_values(chain, values)
-        return cls(chain, tuple(q))
+        return cls(chain, tuple(q), chain_to_dict(chain))
 
     def to_dict(self) -> dict[str, Any]:
         if self.chain is None:
             return {}
-        return {**chain_to_dict(self.chain), "joint_values": list(self.joint_values)}
+        chain_json = self.chain_json if self.chain_json is not None else chain_to_dict(self.chain)
+        return {**chain_json, "joint_values": list(self.joint_values)}
 
 
 Properties = ObjectProperties | SensorProperties | DeviceProperties | FrameProperties | NoProperties
