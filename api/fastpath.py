@@ -20,7 +20,7 @@ import pydantic_core
 from starlette.types import ASGIApp, Receive, Scope, Send
 
 from api.services import nodes as service
-from api.services.store import WorldBusy
+from api.services.store import WorldBusyError
 from rworld.errors import RworldError
 
 _HEADERS = [(b"content-type", b"application/json")]
@@ -70,6 +70,6 @@ class PoseLookupFastPath:
                     found = service.lookup_pose(
                         session, cache, parts[0], parts[2], relative_to, blocking=False
                     )
-        except (RworldError, WorldBusy):
+        except (RworldError, WorldBusyError):
             return None  # the route answers errors (as problem details) and waits on writers
         return None if found is None else pydantic_core.to_json(found)

@@ -111,7 +111,7 @@ class TreeCache:
         self._verified = {k: v for k, v in self._verified.items() if v[0] != world_id}
 
 
-class WorldBusy(Exception):
+class WorldBusyError(Exception):
     """A non-blocking read found the world's tree being written in this process."""
 
 
@@ -121,7 +121,7 @@ def reading(
 ) -> Iterator[WorldView]:
     """A consistent read of one world's tree (no write, no commit).
 
-    With ``blocking=False`` it raises :class:`WorldBusy` instead of waiting for a
+    With ``blocking=False`` it raises :class:`WorldBusyError` instead of waiting for a
     writer of this process (the event loop must never wait on a worker thread).
     """
     # The token is read before the revision: a commit in between only costs a re-check.
@@ -130,7 +130,7 @@ def reading(
     lock = cache.lock(world_id)
     if not lock.acquire(blocking=blocking):
         session.rollback()
-        raise WorldBusy(world_name)
+        raise WorldBusyError(world_name)
     try:
         tree = cache.fresh(session, world_id, revision)
         cache.mark_verified(world_name, world_id, token)
