@@ -6,7 +6,7 @@ from collections.abc import Iterable
 from dataclasses import dataclass
 from datetime import datetime
 
-from sqlalchemy import bindparam, delete, func, insert, select, update
+from sqlalchemy import Table, bindparam, delete, func, insert, select, update
 from sqlalchemy.orm import Session
 
 from api.persistence.mappers import node_from_values, node_values
@@ -57,7 +57,7 @@ def world_revision(session: Session, name: str) -> tuple[int, int]:
     return row[0], row[1]
 
 
-_WORLD_TABLE = WorldRow.__table__
+_WORLD_TABLE: Table = WorldRow.__table__  # type: ignore[assignment]
 # One statement (UPDATE ... RETURNING, SQLite >= 3.35 and PostgreSQL), compiled once.
 _CLAIM_WORLD = (
     update(_WORLD_TABLE)
@@ -150,7 +150,7 @@ def insert_nodes(session: Session, world_id: int, nodes: Iterable[Node]) -> None
         session.execute(insert(NodeRow), values)
 
 
-_NODE_TABLE = NodeRow.__table__
+_NODE_TABLE: Table = NodeRow.__table__  # type: ignore[assignment]
 # One compiled statement for every node update, run as an executemany: a joint
 # move writes its device and link rows in one round of the driver.
 _UPDATE_NODE = (
