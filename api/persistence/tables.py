@@ -14,9 +14,11 @@ from typing import Any
 from sqlalchemy import (
     JSON,
     DateTime,
+    Float,
     ForeignKey,
     ForeignKeyConstraint,
     Integer,
+    LargeBinary,
     MetaData,
     String,
     UniqueConstraint,
@@ -79,3 +81,78 @@ class NodeRow(Base):
     updated_at: Mapped[datetime] = mapped_column(
         DateTime(timezone=True), default=utcnow, onupdate=utcnow
     )
+
+
+class FeatureRow(Base):
+    """A geometric feature of a node: its nominal geometry in the node's frame."""
+
+    __tablename__ = "feature"
+    __table_args__ = (
+        UniqueConstraint("world_id", "name"),
+        ForeignKeyConstraint(
+            ["world_id", "node_name"],
+            ["node.world_id", "node.name"],
+            ondelete="CASCADE",
+            onupdate="CASCADE",
+        ),
+    )
+
+    id: Mapped[int] = mapped_column(Integer, primary_key=True)
+    world_id: Mapped[int] = mapped_column(ForeignKey("world.id", ondelete="CASCADE"), index=True)
+    name: Mapped[str] = mapped_column(String(128))
+    node_name: Mapped[str] = mapped_column(String(128))
+    kind: Mapped[str] = mapped_column(String(16))
+    nominal: Mapped[dict[str, Any]] = mapped_column(JSON)
+    tolerance: Mapped[float | None] = mapped_column(Float, nullable=True)
+    created_at: Mapped[datetime] = mapped_column(DateTime(timezone=True), default=utcnow)
+
+
+class MeasurementRow(Base):
+    """One measurement of a feature: the raw probe points (N×3 float64, little-endian,
+    in one blob), the fit in the world frame at the time, and its quality."""
+
+    __tablename__ = "measurement"
+
+    id: Mapped[int] = mapped_column(Integer, primary_key=True)
+    feature_id: Mapped[int] = mapped_column(
+        ForeignKey("feature.id", ondelete="CASCADE"), index=True
+    )
+    points: Mapped[bytes] = mapped_column(LargeBinary)
+    n_points: Mapped[int] = mapped_column(Integer)
+    settings: Mapped[dict[str, Any]] = mapped_column(JSON)
+    measured: Mapped[dict[str, Any]] = mapped_column(JSON)
+    residuals: Mapped[bytes] = mapped_column(LargeBinary)
+    rms: Mapped[float] = mapped_column(Float)
+    max_abs_residual: Mapped[float] = mapped_column(Float)
+    covariance: Mapped[list[list[float]] | None] = mapped_column(JSON, nullable=True)
+    flags: Mapped[list[str]] = mapped_column(JSON)
+    world_revision: Mapped[int] = mapped_column(Integer)
+    created_at: Mapped[datetime] = mapped_column(DateTime(timezone=True), default=utcnow)
+
+
+class CalibrationRow(Base):
+    """A record of one correction of a node's pose (a calibration or a revert)."""
+
+    __tablename__ = "calibration"
+    __table_args__ = (
+        ForeignKeyConstraint(
+            ["world_id", "node_name"],
+            ["node.world_id", "node.name"],
+            ondelete="CASCADE",
+            onupdate="CASCADE",
+        ),
+    )
+
+    id: Mapped[int] = mapped_column(Integer, primary_key=True)
+    world_id: Mapped[int] = mapped_column(ForeignKey("world.id", ondelete="CASCADE"), index=True)
+    node_name: Mapped[str] = mapped_column(String(128))
+    action: Mapped[str] = mapped_column(String(16))
+    requested_by: Mapped[str | None] = mapped_column(String(128), nullable=True)
+    inputs: Mapped[dict[str, Any]] = mapped_column(JSON)
+    rms: Mapped[float | None] = mapped_column(Float, nullable=True)
+    residuals: Mapped[dict[str, Any]] = mapped_column(JSON)
+    pose_before: Mapped[list[float]] = mapped_column(JSON)
+    pose_after: Mapped[list[float]] = mapped_column(JSON)
+    covariance: Mapped[list[list[float]] | None] = mapped_column(JSON, nullable=True)
+    world_revision: Mapped[int] = mapped_column(Integer)
+    created_at: Mapped[datetime] = mapped_column(DateTime(timezone=True), default=utcnow)

@@ -1,0 +1,140 @@
+"""Features on nodes, their measurements, and calibration of nodes from them."""
+
+from __future__ import annotations
+
+from typing import Annotated, Any
+
+from fastapi import APIRouter, Query, Response, status
+
+from api.deps import CacheDep, SessionDep
+from api.routers.nodes import ERRORS
+from api.schemas.calibration import (
+    CalibrateRequest,
+    FeatureCreate,
+    MeasurementCreate,
+    RevertRequest,
+)
+from api.services import calibration as service
+from rworld.geometry.transforms import stack_points
+
+router = APIRouter(prefix="/worlds/{world}", tags=["calibration"])
+
+
+@router.post(
+    "/nodes/{name}/features",
+    status_code=status.HTTP_201_CREATED,
+    responses=ERRORS,
+    summary="Add a feature to a node (nominal geometry in the node's frame)",
+)
+def create_feature(
+    world: str,
+    name: str,
+    body: FeatureCreate,
+    session: SessionDep,
+    cache: CacheDep,
+    response: Response,
+) -> dict[str, Any]:
+    out = service.create_feature(
+        session, cache, world, name, body.name, body.kind, body.nominal, body.tolerance
+    )
+    response.headers["Location"] = f"/api/v1/worlds/{world}/features/{body.name}"
+    return out
+
+
+@router.get("/nodes/{name}/features", responses=ERRORS, summary="A node's features")
+def node_features(world: str, name: str, session: SessionDep, cache: CacheDep) -> list[Any]:
+    return service.list_features(session, cache, world, name)
+
+
+@router.get("/features", responses=ERRORS, summary="Every feature of the world")
+def features(world: str, session: SessionDep, cache: CacheDep) -> list[Any]:
+    return service.list_features(session, cache, world, None)
+
+
+@router.get("/features/{feature}", responses=ERRORS, summary="A feature and its latest measurement")
+def get_feature(world: str, feature: str, session: SessionDep, cache: CacheDep) -> dict[str, Any]:
+    return service.get_feature(session, cache, world, feature)
+
+
+@router.delete(
+    "/features/{feature}",
+    status_code=status.HTTP_204_NO_CONTENT,
+    responses=ERRORS,
+    summary="Delete a feature and its measurements",
+)
+def delete_feature(world: str, feature: str, session: SessionDep, cache: CacheDep) -> Response:
+    service.delete_feature(session, cache, world, feature)
+    return Response(status_code=status.HTTP_204_NO_CONTENT)
+
+
+@router.post(
+    "/features/{feature}/measurements",
+    status_code=status.HTTP_201_CREATED,
+    responses=ERRORS,
+    summary="Measure a feature: probe points in the world frame, fitted and kept",
+)
+def add_measurement(
+    world: str, feature: str, body: MeasurementCreate, session: SessionDep, cache: CacheDep
+) -> dict[str, Any]:
+    return service.add_measurement(
+        session,
+        cache,
+        world,
+        feature,
+        stack_points(body.points),
+        body.probe_radius,
+        body.material,
+        body.outside_point,
+        body.last_point_is_outside,
+    )
+
+
+@router.get(
+    "/features/{feature}/measurements", responses=ERRORS, summary="A feature's measurements"
+)
+def measurements(
+    world: str,
+    feature: str,
+    session: SessionDep,
+    cache: CacheDep,
+    points: Annotated[bool, Query(description="Include the raw probe points")] = False,
+) -> list[Any]:
+    return service.list_measurements(session, cache, world, feature, points)
+
+
+@router.post(
+    "/nodes/{name}/calibrate",
+    responses=ERRORS,
+    summary="A node's frame from its features' latest measurements (C1/C2); apply to correct",
+)
+def calibrate(
+    world: str, name: str, body: CalibrateRequest, session: SessionDep, cache: CacheDep
+) -> dict[str, Any]:
+    return service.calibrate(
+        session,
+        cache,
+        world,
+        name,
+        body.features,
+        body.oriented,
+        body.method,
+        body.apply,
+        body.accept_flagged,
+        body.requested_by,
+    )
+
+
+@router.get("/nodes/{name}/calibrations", responses=ERRORS, summary="A node's calibration history")
+def calibrations(world: str, name: str, session: SessionDep, cache: CacheDep) -> list[Any]:
+    return service.history(session, cache, world, name)
+
+
+@router.post(
+    "/nodes/{name}/revert",
+    responses=ERRORS,
+    summary="Put a node back at its nominal pose or an earlier calibration",
+)
+def revert(
+    world: str, name: str, body: RevertRequest, session: SessionDep, cache: CacheDep
+) -> dict[str, Any]:
+    return service.revert(session, cache, world, name, body.to, body.requested_by)

@@ -1,0 +1,360 @@
+"""Features, measurements, calibration of a node from them, history and revert."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+from sqlalchemy.orm import Session
+
+from api.persistence import calibration_repository as crepo
+from api.persistence import repository as repo
+from api.persistence.calibration_repository import FeatureRecord, MeasurementRecord
+from api.persistence.mappers import flat_pose, pose_from_flat
+from api.schemas.common import pose_out
+from api.services.nodes import node_out
+from api.services.store import TreeCache, reading, writing
+from api.services.worlds import as_utc
+from rworld.calibration.workflow import correct_node, measure, residuals_by_feature
+from rworld.errors import InputError
+from rworld.geometry.features import feature_from_dict
+
+REGISTRABLE = {"plane", "line", "point"}
+
+
+def feature_out(feature: FeatureRecord, latest: MeasurementRecord | None = None) -> dict[str, Any]:
+    return {
+        "name": feature.name,
+        "node": feature.node,
+        "kind": feature.kind,
+        "nominal": feature.nominal,
+        "tolerance": feature.tolerance,
+        "created_at": as_utc(feature.created_at),
+        "latest_measurement": None if latest is None else measurement_out(feature, latest),
+    }
+
+
+def measurement_out(
+    feature: FeatureRecord, m: MeasurementRecord, with_points: bool = False
+) -> dict[str, Any]:
+    out: dict[str, Any] = {
+        "id": m.id,
+        "feature": feature.name,
+        "measured": m.measured,
+        "rms": m.rms,
+        "max_abs_residual": m.max_abs_residual,
+        "residuals": m.residual_values(),
+        "n_points": m.n_points,
+        "covariance": m.covariance,
+        "flags": m.flags,
+        "flagged": bool(m.flags),
+        "settings": m.settings,
+        "world_revision": m.world_revision,
+        "created_at": as_utc(m.created_at),
+    }
+    points = m.point_values() if with_points else None
+    if points is not None:
+        out["points"] = points.tolist()
+    return out
+
+
+def create_feature(
+    session: Session,
+    cache: TreeCache,
+    world: str,
+    node: str,
+    name: str,
+    kind: str,
+    nominal: dict[str, Any],
+    tolerance: float | None,
+) -> dict[str, Any]:
+    geometry = feature_from_dict(kind, nominal).to_dict()  # validated, canonical
+    with writing(session, cache, world) as view:
+        view.tree.node(node)
+        feature = crepo.create_feature(
+            session, view.world_id, name, node, kind, geometry, tolerance
+        )
+    return feature_out(feature)
+
+
+def list_features(
+    session: Session, cache: TreeCache, world: str, node: str | None
+) -> list[dict[str, Any]]:
+    with reading(session, cache, world) as view:
+        if node is not None:
+            view.tree.node(node)
+        features = crepo.node_features(session, view.world_id, node)
+        return [feature_out(f, _latest(session, f)) for f in features]
+
+
+def get_feature(session: Session, cache: TreeCache, world: str, name: str) -> dict[str, Any]:
+    with reading(session, cache, world) as view:
+        feature = crepo.find_feature(session, view.world_id, name)
+        return feature_out(feature, _latest(session, feature))
+
+
+def delete_feature(session: Session, cache: TreeCache, world: str, name: str) -> None:
+    with writing(session, cache, world) as view:
+        feature = crepo.find_feature(session, view.world_id, name)
+        crepo.delete_feature(session, feature.id)
+
+
+def _latest(session: Session, feature: FeatureRecord) -> MeasurementRecord | None:
+    found = crepo.measurements(session, feature.id, limit=1)
+    return found[0] if found else None
+
+
+def add_measurement(
+    session: Session,
+    cache: TreeCache,
+    world: str,
+    name: str,
+    points: np.ndarray,
+    probe_radius: float,
+    material: str,
+    outside_point: list[float] | None,
+    last_point_is_outside: bool,
+) -> dict[str, Any]:
+    """Fit and store a measurement (points in the world frame); a poor one is flagged."""
+    with writing(session, cache, world) as view:
+        feature = crepo.find_feature(session, view.world_id, name)
+        result = measure(
+            feature.kind,
+            points,
+            feature.tolerance,
+            probe_radius,
+            material,
+            None if outside_point is None else np.asarray(outside_point),
+            last_point_is_outside,
+        )
+        fit = result.fit
+        residuals = np.zeros(0) if fit is None else np.asarray(fit.residuals, dtype="<f8")
+        settings = {
+            "probe_radius": probe_radius,
+            "material": material,
+            "outside_point": outside_point,
+            "last_point_is_outside": last_point_is_outside,
+        }
+        values = {
+            "points": np.ascontiguousarray(points, dtype="<f8").tobytes(),
+            "n_points": len(points) if fit is None else fit.n_points,
+            "settings": settings,
+            "measured": None if fit is None else fit.geometry(),
+            "residuals": residuals.tobytes(),
+            "rms": float("nan") if fit is None else fit.rms,
+            "max_abs_residual": float("nan") if fit is None else fit.max_abs_residual,
+            "covariance": None
+            if fit is None or fit.covariance is None
+            else fit.covariance.tolist(),
+            "flags": list(result.flags),
+            "world_revision": view.revision,
+        }
+        if fit is None:  # JSON and the database have no NaN: a degenerate fit has no rms
+            values["rms"] = values["max_abs_residual"] = -1.0
+        measurement_id = crepo.add_measurement(session, feature.id, values)
+        stored = crepo.measurement(session, feature.id, measurement_id)
+    return measurement_out(feature, stored)
+
+
+def list_measurements(
+    session: Session, cache: TreeCache, world: str, name: str, with_points: bool
+) -> list[dict[str, Any]]:
+    with reading(session, cache, world) as view:
+        feature = crepo.find_feature(session, view.world_id, name)
+        return [
+            measurement_out(feature, m, with_points)
+            for m in crepo.measurements(session, feature.id, with_points)
+        ]
+
+
+def calibrate(
+    session: Session,
+    cache: TreeCache,
+    world: str,
+    node: str,
+    feature_names: list[str],
+    oriented: bool,
+    method: str,
+    apply: bool,
+    accept_flagged: bool,
+    requested_by: str | None,
+) -> dict[str, Any]:
+    """A node's frame from the latest measurements of its features (C1/C2); with
+    ``apply`` its pose relative to its parent is corrected (one transaction)."""
+    bracket = writing if apply else reading
+    with bracket(session, cache, world) as view:
+        tree = view.tree
+        target = tree.node(node)
+        pairs, used = [], {}
+        flagged, missing, foreign, unusable = [], [], [], []
+        for name in feature_names:
+            feature = crepo.find_feature(session, view.world_id, name)
+            if feature.node != node:
+                foreign.append(f"{name} (on {feature.node})")
+                continue
+            if feature.kind not in REGISTRABLE:
+                unusable.append(f"{name} ({feature.kind})")
+                continue
+            latest = _latest(session, feature)
+            if latest is None or latest.measured is None:
+                missing.append(name)
+                continue
+            if latest.flags and not accept_flagged:
+                flagged.append(f"{name} (measurement {latest.id}: {'; '.join(latest.flags)})")
+            used[name] = latest.id
+            pairs.append(
+                (
+                    feature_from_dict(feature.kind, feature.nominal),
+                    feature_from_dict(feature.kind, latest.measured),
+                )
+            )
+        _refuse(node, foreign, unusable, missing, flagged)
+        T_world_parent = tree.world_pose(target.parent)
+        correction = correct_node(T_world_parent, target.pose, pairs, oriented, method)
+        registration = correction.registration
+        residuals = residuals_by_feature(list(used), registration)
+        record_id = None
+        if apply:
+            (changed,) = tree.edit(node, pose=correction.T_parent_after)
+            repo.update_nodes(session, view.world_id, [changed])
+            record_id = crepo.add_calibration(
+                session,
+                view.world_id,
+                {
+                    "node_name": node,
+                    "action": "calibrate",
+                    "requested_by": requested_by,
+                    "inputs": {
+                        "features": used,
+                        "oriented": oriented,
+                        "method": method,
+                        "accepted_flagged": accept_flagged,
+                    },
+                    "rms": registration.rms,
+                    "residuals": {
+                        "by_feature": residuals,
+                        "values": [float(r) for r in registration.residuals],
+                        "labels": list(registration.residual_labels),
+                    },
+                    "pose_before": flat_pose(target.pose),
+                    "pose_after": flat_pose(correction.T_parent_after),
+                    "covariance": None
+                    if registration.covariance is None
+                    else registration.covariance.tolist(),
+                    "world_revision": view.revision,
+                },
+            )
+        out = {
+            "pose": pose_out(correction.T_world_measured),
+            "nominal_pose": pose_out(correction.T_world_before),
+            "correction": pose_out(correction.correction),
+            "rms": registration.rms,
+            "residuals": residuals,
+            "residual_values": [float(r) for r in registration.residuals],
+            "orthogonality_error": registration.orthogonality_error,
+            "covariance": None
+            if registration.covariance is None
+            else registration.covariance.tolist(),
+            "measurements": used,
+            "applied": apply,
+            "calibration": record_id,
+        }
+        if apply:
+            out["node"] = node_out(tree, tree.node(node))
+    return out
+
+
+def _refuse(
+    node: str, foreign: list[str], unusable: list[str], missing: list[str], flagged: list[str]
+) -> None:
+    if foreign:
+        raise InputError(
+            f"features of other nodes cannot calibrate {node!r}: {', '.join(foreign)}",
+            features=foreign,
+        )
+    if unusable:
+        raise InputError(
+            f"a frame is computed from planes, lines and points; "
+            f"{', '.join(unusable)} cannot enter it",
+            features=unusable,
+        )
+    if missing:
+        raise InputError(
+            f"no usable measurement of {', '.join(missing)}: measure "
+            "them first (POST .../features/NAME/measurements)",
+            features=missing,
+        )
+    if flagged:
+        raise InputError(
+            f"flagged measurements: {'; '.join(flagged)}; measure again, or "
+            "calibrate with accept_flagged: true",
+            features=flagged,
+        )
+
+
+def calibration_out(row: Any) -> dict[str, Any]:
+    return {
+        "id": row.id,
+        "node": row.node_name,
+        "action": row.action,
+        "requested_by": row.requested_by,
+        "created_at": as_utc(row.created_at),
+        "inputs": row.inputs,
+        "rms": row.rms,
+        "residuals": row.residuals,
+        "pose_before": pose_out(pose_from_flat(row.pose_before)),
+        "pose_after": pose_out(pose_from_flat(row.pose_after)),
+        "covariance": row.covariance,
+        "world_revision": row.world_revision,
+    }
+
+
+def history(session: Session, cache: TreeCache, world: str, node: str) -> list[dict[str, Any]]:
+    with reading(session, cache, world) as view:
+        view.tree.node(node)
+        return [calibration_out(r) for r in crepo.calibrations(session, view.world_id, node)]
+
+
+def revert(
+    session: Session,
+    cache: TreeCache,
+    world: str,
+    node: str,
+    to: str | int,
+    requested_by: str | None,
+) -> dict[str, Any]:
+    """Put a node back at its nominal pose or where an earlier record left it."""
+    with writing(session, cache, world) as view:
+        target = view.tree.node(node)
+        if to == "nominal":
+            pose = target.nominal_pose
+        else:
+            try:
+                record_id = int(to)
+            except ValueError:
+                raise InputError(
+                    f"revert to {to!r}: give 'nominal' or a calibration record's id"
+                ) from None
+            pose = pose_from_flat(
+                crepo.calibration(session, view.world_id, node, record_id).pose_after
+            )
+        (changed,) = view.tree.edit(node, pose=pose)
+        repo.update_nodes(session, view.world_id, [changed])
+        record_id = crepo.add_calibration(
+            session,
+            view.world_id,
+            {
+                "node_name": node,
+                "action": "revert",
+                "requested_by": requested_by,
+                "inputs": {"to": to},
+                "rms": None,
+                "residuals": {},
+                "pose_before": flat_pose(target.pose),
+                "pose_after": flat_pose(pose),
+                "covariance": None,
+                "world_revision": view.revision,
+            },
+        )
+        out = {"node": node_out(view.tree, view.tree.node(node)), "calibration": record_id}
+    return out

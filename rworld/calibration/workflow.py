@@ -1,0 +1,127 @@
+"""Calibration of the world model from measured features (document 001, "The global
+procedure", steps 3-5): measurement quality, a node's frame from its features, the
+correction written into its pose relative to its parent.
+
+Pure functions: the service loads the features, their latest measurements and the
+node's poses, calls these, and writes what they return.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+from rworld.calibration.register import Registration, register_features
+from rworld.errors import InputError, RworldError
+from rworld.geometry.features import Feature
+from rworld.geometry.fitting import FitResult, fit_feature
+from rworld.geometry.transforms import Array, as_pose, invert
+
+#: The fewest points that leave a fit redundant (its rms and covariance meaningful).
+REDUNDANT_POINTS = {"point": 2, "plane": 4, "line": 3, "circle": 4, "sphere": 5, "cylinder": 6}
+
+
+@dataclass(frozen=True)
+class Measured:
+    """A measurement's outcome: the fit (None when degenerate) and its quality flags."""
+
+    fit: FitResult | None
+    flags: tuple[str, ...]
+
+
+def measure(
+    kind: str,
+    points: Array,
+    tolerance: float | None = None,
+    probe_radius: float = 0.0,
+    material: str = "outside",
+    outside_point: Array | None = None,
+    last_point_is_outside: bool = False,
+) -> Measured:
+    """Fit the points and judge the fit: too few points, degenerate, or an rms over
+    the feature's ``tolerance`` (m) are flags, not errors — the points are kept.
+
+    Raises
+    ------
+    InvalidGeometryError
+        For input that is not a point set at all (NaN, wrong shape) or bad settings.
+    """
+    try:
+        fit = fit_feature(
+            kind,
+            points,
+            probe_radius=probe_radius,
+            material=material,
+            outside_point=outside_point,
+            last_point_is_outside=last_point_is_outside,
+        )
+    except InputError as exc:
+        if exc.code in ("degenerate_geometry", "underdetermined", "not_converged"):
+            return Measured(None, (f"{exc.code}: {exc}",))
+        raise
+    flags = []
+    if fit.n_points < REDUNDANT_POINTS.get(kind, 0):
+        flags.append(
+            f"too_few_points: {fit.n_points} points fix a {kind} but cannot check it; "
+            f"probe at least {REDUNDANT_POINTS[kind]}"
+        )
+    if tolerance is not None and fit.rms > tolerance:
+        flags.append(f"rms_above_tolerance: rms {fit.rms:.3g} m > tolerance {tolerance:.3g} m")
+    return Measured(fit, tuple(flags))
+
+
+@dataclass(frozen=True)
+class Correction:
+    """A node's frame as measured, against its pose before.
+
+    ``T_world_measured`` is the node's frame from its features; ``T_world_before`` its
+    world pose before; ``correction`` = ``T_before_measured`` (the measured frame in
+    the nominal one); ``T_parent_after`` the relative pose that puts the node there.
+    """
+
+    registration: Registration
+    T_world_measured: Array
+    T_world_before: Array
+    correction: Array
+    T_parent_after: Array
+
+
+def correct_node(
+    T_world_parent: Array,
+    T_parent_node: Array,
+    pairs: Sequence[tuple[Feature, Feature]],
+    oriented: bool = True,
+    method: str = "orthogonal",
+) -> Correction:
+    """The correction of a node from (nominal in the node's frame, measured in the
+    world) feature pairs (condition types C2 when ``oriented``, else C1).
+
+    Raises
+    ------
+    DegenerateGeometryError, UnderdeterminedError
+        Too little or degenerate information, from the registration.
+    InputError
+        ``method='unconstrained'`` asked to produce a pose to apply (it is not rigid).
+    """
+    registration = register_features(pairs, oriented=oriented, method=method)
+    T_world_measured = registration.pose
+    T_world_before = T_world_parent @ T_parent_node
+    try:
+        T_parent_after = as_pose(invert(T_world_parent) @ T_world_measured, "calibrated pose")
+    except RworldError:
+        raise InputError(
+            f"the {method} registration is not a rigid transform (orthogonality error "
+            f"{registration.orthogonality_error:.3g}); calibrate with method 'orthogonal'"
+        ) from None
+    correction = invert(T_world_before) @ T_world_measured
+    return Correction(registration, T_world_measured, T_world_before, correction, T_parent_after)
+
+
+def residuals_by_feature(
+    names: Sequence[str], registration: Registration
+) -> dict[str, float | None]:
+    """Per feature, its positional residual after registration (C2; None for C1, whose
+    residuals belong to intersection points, not features)."""
+    if not registration.oriented or len(registration.residuals) != len(names):
+        return {name: None for name in names}
+    return {name: float(r) for name, r in zip(names, registration.residuals, strict=True)}

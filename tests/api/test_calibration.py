@@ -1,0 +1,201 @@
+"""Calibration on the persistent model: features, measurements, calibrate, history, revert."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from scipy.spatial.transform import Rotation
+
+from rworld.geometry.transforms import invert, pose_from_rotation_translation, transform_points
+from tests.api.test_nodes import assert_problem, snapshot
+
+NOMINAL = pose_from_rotation_translation(np.eye(3), [0.5, 0.2, 0.1])  # block on the table
+TRUTH_ERROR = pose_from_rotation_translation(
+    Rotation.from_rotvec([0.004, -0.003, 0.01]).as_matrix(), [0.003, -0.002, 0.0015]
+)
+# Three faces of a 0.2 m cube in the block's frame: (normal, offset) with n·x + c = 0.
+FACES = {"top": ([0, 0, 1], -0.2), "front": ([-1, 0, 0], 0.0), "side": ([0, -1, 0], 0.0)}
+
+
+def face_points(rng, normal, offset, T_world_block, n=25, noise=1e-5):
+    normal = np.asarray(normal, dtype=float)
+    u = np.cross(normal, [1, 0, 0] if abs(normal[0]) < 0.9 else [0, 1, 0])
+    u /= np.linalg.norm(u)
+    v = np.cross(normal, u)
+    centre = -offset * normal + 0.1 * (np.ones(3) - np.abs(normal))
+    local = centre + rng.uniform(-0.08, 0.08, (n, 1)) * u + rng.uniform(-0.08, 0.08, (n, 1)) * v
+    local += rng.normal(scale=noise, size=(n, 1)) * normal
+    return transform_points(T_world_block, local)
+
+
+@pytest.fixture
+def cell(client, world):
+    client.post(f"{world}/nodes", json={"name": "table", "kind": "object"})
+    client.post(
+        f"{world}/nodes",
+        json={
+            "name": "block",
+            "kind": "object",
+            "parent": "table",
+            "pose": {"matrix": NOMINAL.tolist()},
+        },
+    )
+    client.post(
+        f"{world}/nodes",
+        json={
+            "name": "hole",
+            "kind": "frame",
+            "parent": "block",
+            "pose": {"position": [0.1, 0.1, 0.2], "quaternion": [0, 0, 0, 1]},
+        },
+    )
+    for name, (normal, offset) in FACES.items():
+        r = client.post(
+            f"{world}/nodes/block/features",
+            json={
+                "name": name,
+                "kind": "plane",
+                "nominal": {"normal": normal, "offset": offset},
+                "tolerance": 1e-4,
+            },
+        )
+        assert r.status_code == 201, r.text
+    return world
+
+
+def measure_truth(client, world, seed=1, noise=1e-5):
+    rng = np.random.default_rng(seed)
+    truth = NOMINAL @ TRUTH_ERROR
+    for name, (normal, offset) in FACES.items():
+        P = face_points(rng, normal, offset, truth, noise=noise)
+        outside = transform_points(truth, -offset * np.asarray(normal) + 0.5 * np.asarray(normal))
+        r = client.post(
+            f"{world}/features/{name}/measurements",
+            json={"points": P.tolist(), "outside_point": outside.tolist()},
+        )
+        assert r.status_code == 201, r.text
+        assert r.json()["flags"] == [] and r.json()["rms"] < 3e-5
+    return truth
+
+
+def test_calibrate_preview_then_apply_moves_the_node_and_its_children(client, cell):
+    truth = measure_truth(client, cell)
+    before = snapshot(client, cell)
+    preview = client.post(
+        f"{cell}/nodes/block/calibrate", json={"features": list(FACES), "oriented": True}
+    )
+    assert preview.status_code == 200, preview.text
+    body = preview.json()
+    measured = np.array(body["pose"]["matrix"])
+    assert np.abs(measured[:3, 3] - truth[:3, 3]).max() < 3e-5
+    angle = np.arccos(np.clip((np.trace(measured[:3, :3].T @ truth[:3, :3]) - 1) / 2, -1, 1))
+    assert angle < 3e-4
+    np.testing.assert_allclose(np.array(body["nominal_pose"]["matrix"]), NOMINAL, atol=1e-12)
+    np.testing.assert_allclose(
+        np.array(body["correction"]["matrix"]), invert(NOMINAL) @ measured, atol=1e-12
+    )
+    assert body["applied"] is False and body["calibration"] is None
+    assert set(body["residuals"]) == set(FACES)
+    assert snapshot(client, cell) == before  # a preview changes nothing
+
+    hole_in_block = np.array(
+        client.get(f"{cell}/poses/hole", params={"relative_to": "block"}).json()["pose"]["matrix"]
+    )
+    applied = client.post(
+        f"{cell}/nodes/block/calibrate",
+        json={"features": list(FACES), "apply": True, "requested_by": "t"},
+    )
+    assert applied.status_code == 200 and applied.json()["applied"]
+    record = applied.json()["calibration"]
+    block = np.array(client.get(f"{cell}/poses/block").json()["pose"]["matrix"])
+    np.testing.assert_allclose(block, measured, atol=1e-12)
+    hole = np.array(client.get(f"{cell}/poses/hole").json()["pose"]["matrix"])
+    np.testing.assert_allclose(hole, measured @ hole_in_block, atol=1e-12)  # a child follows
+
+    history = client.get(f"{cell}/nodes/block/calibrations").json()
+    assert [h["id"] for h in history] == [record] and history[0]["requested_by"] == "t"
+    np.testing.assert_allclose(np.array(history[0]["pose_before"]["matrix"]), NOMINAL)
+
+    reverted = client.post(f"{cell}/nodes/block/revert", json={"to": "nominal"})
+    assert reverted.status_code == 200
+    assert np.array_equal(
+        np.array(client.get(f"{cell}/nodes/block").json()["pose"]["matrix"]), NOMINAL
+    )  # exactly
+    client.post(f"{cell}/nodes/block/revert", json={"to": record})
+    np.testing.assert_allclose(
+        np.array(client.get(f"{cell}/poses/block").json()["pose"]["matrix"]), measured, atol=1e-12
+    )
+    actions = [h["action"] for h in client.get(f"{cell}/nodes/block/calibrations").json()]
+    assert actions == ["revert", "revert", "calibrate"]
+
+
+def test_measurements_keep_the_raw_points(client, cell):
+    measure_truth(client, cell)
+    listed = client.get(f"{cell}/features/top/measurements", params={"points": True}).json()
+    assert len(listed) == 1 and len(listed[0]["points"]) == 25
+    assert client.get(f"{cell}/features/top").json()["latest_measurement"]["id"] == listed[0]["id"]
+
+
+def test_quality_gates_flag_and_calibrate_refuses_unless_accepted(client, cell):
+    measure_truth(client, cell)
+    rng = np.random.default_rng(9)
+    noisy = face_points(rng, [0, 0, 1], -0.2, NOMINAL @ TRUTH_ERROR, noise=5e-4)
+    m = client.post(
+        f"{cell}/features/top/measurements",
+        json={"points": noisy.tolist(), "outside_point": [0.6, 0.3, 1.0]},
+    ).json()
+    assert m["flagged"] and "rms_above_tolerance" in m["flags"][0]
+    before = snapshot(client, cell)
+    r = client.post(f"{cell}/nodes/block/calibrate", json={"features": list(FACES), "apply": True})
+    body = assert_problem(r, 422, "invalid_input")
+    assert "top" in body["detail"] and "accept_flagged" in body["detail"]
+    assert snapshot(client, cell) == before
+    ok = client.post(
+        f"{cell}/nodes/block/calibrate", json={"features": list(FACES), "accept_flagged": True}
+    )
+    assert ok.status_code == 200
+    collinear = [[0, 0, 0], [1, 0, 0], [2, 0, 0], [3, 0, 0]]
+    degenerate = client.post(f"{cell}/features/side/measurements", json={"points": collinear})
+    assert degenerate.status_code == 201 and degenerate.json()["measured"] is None
+    assert degenerate.json()["flags"][0].startswith("degenerate_geometry")
+
+
+def test_bad_requests(client, cell):
+    measure_truth(client, cell)
+    client.post(f"{cell}/nodes", json={"name": "other", "kind": "object"})
+    client.post(
+        f"{cell}/nodes/other/features",
+        json={"name": "elsewhere", "kind": "plane", "nominal": {"normal": [0, 0, 1], "offset": 0}},
+    )
+    before = snapshot(client, cell)
+    assert_problem(
+        client.post(f"{cell}/features/nope/measurements", json={"points": [[0, 0, 0]]}),
+        404,
+        "not_found",
+    )
+    r = client.post(f"{cell}/nodes/block/calibrate", json={"features": ["top", "elsewhere"]})
+    assert r.status_code == 422 and "elsewhere" in r.json()["detail"]
+    r = client.post(f"{cell}/nodes/block/calibrate", json={"features": ["top"]})
+    assert r.status_code == 422  # one plane fixes no frame
+    r = client.post(
+        f"{cell}/nodes/block/calibrate", json={"features": ["top", "front"], "apply": True}
+    )
+    assert r.status_code == 422  # two planes leave a translation free
+    assert_problem(
+        client.post(
+            f"{cell}/nodes/block/features",
+            json={"name": "top", "kind": "plane", "nominal": {"normal": [0, 0, 1], "offset": 0}},
+        ),
+        409,
+        "duplicate_name",
+    )
+    assert (
+        client.post(
+            f"{cell}/nodes/block/features",
+            json={"name": "bad", "kind": "plane", "nominal": {"normal": [0, 0, 0], "offset": 0}},
+        ).status_code
+        == 422
+    )
+    assert_problem(client.post(f"{cell}/nodes/block/revert", json={"to": 999}), 404, "not_found")
+    after = snapshot(client, cell)
+    assert after[1] == before[1]  # the tree is unchanged
