@@ -57,6 +57,8 @@ FORMAT_VERSION = 1
 LENGTH_UNITS = {"m": 1.0, "mm": 1e-3}
 ANGLE_UNITS = {"rad": 1.0, "deg": np.pi / 180.0}
 STRUCTURAL_KEYS = {"kind", "parent", "affixment", "pose", "current_pose"}
+# Properties the service keeps for itself: a device's links, a frame's condition.
+SERVICE_KEPT = {"part_of", "condition"}
 # Property fields measured in the file's length unit (the rest are SI: kg, kg·m², counts).
 LENGTH_FIELDS = {"center_of_mass", "range"}
 BOX_FIELDS = {"bounding_box", "box"}
@@ -367,7 +369,7 @@ def _node(doc: _Marked, path: Path, name: str, value: Any, units: tuple[float, f
             f"unknown kind {spec['kind']!r}; use one of {[k.value for k in NodeKind]}",
         ) from None
     # A device's links and TCPs are made by the device itself, never written by hand.
-    _check_keys(doc, path, spec, STRUCTURAL_KEYS | (property_names(kind) - {"part_of"}))
+    _check_keys(doc, path, spec, STRUCTURAL_KEYS | (property_names(kind) - SERVICE_KEPT))
     if kind is NodeKind.DEVICE and "joints" in spec and units != (1.0, 1.0):
         raise doc.error(
             path + ("joints",),
@@ -603,7 +605,7 @@ def plan(world: WorldSpec, current: Iterable[Node] | None) -> list[Action]:
                     )
                 )
             continue
-        removed = [k for k in node.properties if k not in spec.properties]
+        removed = [k for k in node.properties if k not in spec.properties and k not in SERVICE_KEPT]
         for key, value in spec.properties.items():
             if key not in node.properties or not _same_value(node.properties[key], value):
                 edit[key] = value
@@ -738,7 +740,7 @@ def world_as_dict(nodes: Iterable[Node]) -> dict[str, Any]:
         entry["pose"] = _pose_yaml(n.nominal_pose)
         if not _close(n.pose, n.nominal_pose):
             entry["current_pose"] = _pose_yaml(n.pose)
-        entry.update(n.properties)
+        entry.update({k: v for k, v in n.properties.items() if k not in SERVICE_KEPT})
         out[n.name] = entry
     return {"nodes": out}
 

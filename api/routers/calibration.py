@@ -10,6 +10,7 @@ from api.deps import CacheDep, SessionDep
 from api.routers.nodes import ERRORS
 from api.schemas.calibration import (
     CalibrateRequest,
+    ConditionRequest,
     FeatureCreate,
     MeasurementCreate,
     RevertRequest,
@@ -138,3 +139,16 @@ def revert(
     world: str, name: str, body: RevertRequest, session: SessionDep, cache: CacheDep
 ) -> dict[str, Any]:
     return service.revert(session, cache, world, name, body.to, body.requested_by)
+
+
+@router.post(
+    "/nodes/{name}/condition",
+    responses=ERRORS,
+    summary="Move an auxiliary frame by the smallest motion meeting a condition (C3-C13)",
+)
+def condition(
+    world: str, name: str, body: ConditionRequest, session: SessionDep, cache: CacheDep
+) -> dict[str, Any]:
+    return service.condition(
+        session, cache, world, name, body.feature, body.type, body.apply, body.source
+    )

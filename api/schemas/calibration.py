@@ -49,3 +49,16 @@ class RevertRequest(Strict):
         default="nominal", description="'nominal', or the id of a calibration record."
     )
     requested_by: str | None = None
+
+
+class ConditionRequest(Strict):
+    """Condition an auxiliary frame on a feature (document 001, section 5)."""
+
+    feature: str
+    type: Literal["C3", "C4", "C5", "C6", "C7", "C8", "C9", "C10", "C11", "C12", "C13"]
+    apply: bool = True
+    source: Literal["measured", "nominal"] = Field(
+        default="measured",
+        description="The feature's latest measurement (remembered: re-derived when it is "
+        "measured again or its owner recalibrated), or its nominal geometry (once).",
+    )

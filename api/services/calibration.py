@@ -13,11 +13,15 @@ from api.persistence.calibration_repository import FeatureRecord, MeasurementRec
 from api.persistence.mappers import flat_pose, pose_from_flat
 from api.schemas.common import pose_out
 from api.services.nodes import node_out
-from api.services.store import TreeCache, reading, writing
+from api.services.store import TreeCache, WorldView, reading, writing
 from api.services.worlds import as_utc
+from rworld.calibration.conditions import condition_frame
 from rworld.calibration.workflow import correct_node, measure, residuals_by_feature
 from rworld.errors import InputError
-from rworld.geometry.features import feature_from_dict
+from rworld.geometry.features import Feature, feature_from_dict
+from rworld.geometry.transforms import invert
+from rworld.model.nodes import FrameProperties, NodeKind
+from rworld.model.tree import WorldTree
 
 REGISTRABLE = {"plane", "line", "point"}
 
@@ -153,7 +157,8 @@ def add_measurement(
             values["rms"] = values["max_abs_residual"] = -1.0
         measurement_id = crepo.add_measurement(session, feature.id, values)
         stored = crepo.measurement(session, feature.id, measurement_id)
-    return measurement_out(feature, stored)
+        rederived = rederive(session, view, {feature.name}) if fit is not None else []
+    return {**measurement_out(feature, stored), "rederived": rederived}
 
 
 def list_measurements(
@@ -260,6 +265,8 @@ def calibrate(
             "calibration": record_id,
         }
         if apply:
+            owned = {f.name for f in crepo.node_features(session, view.world_id, node)}
+            out["rederived"] = rederive(session, view, owned)
             out["node"] = node_out(tree, tree.node(node))
     return out
 
@@ -358,3 +365,96 @@ def revert(
         )
         out = {"node": node_out(view.tree, view.tree.node(node)), "calibration": record_id}
     return out
+
+
+# ----------------------------------------------------------------- conditions
+def _feature_in_owner(
+    session: Session, tree: WorldTree, feature: FeatureRecord, source: str
+) -> Feature:
+    """The feature in its owner's frame: its latest measurement (world) brought into
+    the owner's current frame, or its nominal geometry."""
+    if source == "nominal":
+        return feature_from_dict(feature.kind, feature.nominal)
+    latest = _latest(session, feature)
+    if latest is None or latest.measured is None:
+        raise InputError(
+            f"feature {feature.name!r} has no usable measurement; measure it, or condition "
+            "on its nominal geometry (source: nominal)"
+        )
+    measured = feature_from_dict(feature.kind, latest.measured)
+    return measured.transformed(invert(tree.world_pose(feature.node)))
+
+
+def _conditioned_pose(
+    session: Session, tree: WorldTree, frame: str, feature: FeatureRecord, ctype: str, source: str
+) -> tuple[np.ndarray, np.ndarray]:
+    """(T_world_frame, T_parent_frame) after conditioning ``frame`` on ``feature``."""
+    node = tree.node(frame)
+    if node.kind is not NodeKind.FRAME:
+        raise InputError(f"{frame!r} is a {node.kind.value}; conditions move auxiliary frames")
+    if frame == feature.node or tree.is_ancestor(frame, feature.node):
+        raise InputError(
+            f"{frame!r} carries {feature.node!r}, the owner of {feature.name!r}: conditioning "
+            "it would move the feature with it; condition a frame affixed to the owner"
+        )
+    T_world_owner = tree.world_pose(feature.node)
+    T_owner_frame = invert(T_world_owner) @ tree.world_pose(frame)
+    owner_feature = _feature_in_owner(session, tree, feature, source)
+    T_owner_new = condition_frame(T_owner_frame, owner_feature, ctype)  # type: ignore[arg-type]
+    T_world_new = T_world_owner @ T_owner_new
+    return T_world_new, invert(tree.world_pose(node.parent)) @ T_world_new
+
+
+def condition(
+    session: Session,
+    cache: TreeCache,
+    world: str,
+    frame: str,
+    feature_name: str,
+    ctype: str,
+    apply: bool,
+    source: str,
+) -> dict[str, Any]:
+    """Move an auxiliary frame by the smallest motion meeting condition ``ctype`` on a
+    feature (document 001, section 5); applied, the frame remembers its condition."""
+    bracket = writing if apply else reading
+    with bracket(session, cache, world) as view:
+        tree = view.tree
+        feature = crepo.find_feature(session, view.world_id, feature_name)
+        before = tree.world_pose(frame).copy()
+        T_world_new, T_parent_new = _conditioned_pose(session, tree, frame, feature, ctype, source)
+        if apply:
+            node = tree.node(frame)
+            remembered = {"feature": feature_name, "type": ctype} if source == "measured" else None
+            properties = FrameProperties(getattr(node.properties, "part_of", None), remembered)
+            (changed,) = tree.edit(frame, properties=properties, pose=T_parent_new)
+            repo.update_nodes(session, view.world_id, [changed])
+        return {
+            "frame": frame,
+            "feature": feature_name,
+            "type": ctype,
+            "source": source,
+            "pose": pose_out(T_world_new),
+            "pose_before": pose_out(before),
+            "relative_pose": pose_out(T_parent_new),
+            "applied": apply,
+            "remembered": apply and source == "measured",
+        }
+
+
+def rederive(session: Session, view: WorldView, features: set[str]) -> list[str]:
+    """Re-derive, in the current transaction, the frames conditioned on ``features``."""
+    tree = view.tree
+    done = []
+    for node in list(tree):
+        condition_of = getattr(node.properties, "condition", None)
+        if not condition_of or condition_of["feature"] not in features:
+            continue
+        feature = crepo.find_feature(session, view.world_id, condition_of["feature"])
+        _, T_parent_new = _conditioned_pose(
+            session, tree, node.name, feature, condition_of["type"], "measured"
+        )
+        (changed,) = tree.edit(node.name, pose=T_parent_new)
+        repo.update_nodes(session, view.world_id, [changed])
+        done.append(node.name)
+    return done

@@ -208,20 +208,28 @@ class NoProperties:
 
 @dataclass(frozen=True)
 class FrameProperties:
-    """A frame is a marked location; ``part_of`` names the device whose link or tool
-    centre point it is (its pose then follows the device's joints, not moves)."""
+    """A frame is a marked location. ``part_of`` names the device whose link or tool
+    centre point it is (its pose then follows the device's joints, not moves);
+    ``condition`` ({"feature", "type": "C3".."C13"}) the feature an auxiliary frame is
+    conditioned on (document 001, section 5), re-derived when the feature changes."""
 
     part_of: str | None = None
+    condition: dict[str, str] | None = None
 
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> FrameProperties:
         part_of = data.get("part_of")
         if part_of is not None and not isinstance(part_of, str):
             raise InvalidGeometryError("part_of must be the name of a device")
-        return cls(part_of)
+        condition = data.get("condition")
+        if condition is not None and (
+            not isinstance(condition, dict) or set(condition) != {"feature", "type"}
+        ):
+            raise InvalidGeometryError("condition must be {'feature': name, 'type': 'C3'..'C13'}")
+        return cls(part_of, None if condition is None else dict(condition))
 
     def to_dict(self) -> dict[str, Any]:
-        return {"part_of": self.part_of}
+        return {"part_of": self.part_of, "condition": self.condition}
 
 
 #: The fields of a device's chain (API.md, "Devices"); see ``chain_from_dict``.

@@ -199,3 +199,103 @@ def test_bad_requests(client, cell):
     assert_problem(client.post(f"{cell}/nodes/block/revert", json={"to": 999}), 404, "not_found")
     after = snapshot(client, cell)
     assert after[1] == before[1]  # the tree is unchanged
+
+
+def frame_world(client, world, name):
+    return np.array(client.get(f"{world}/poses/{name}").json()["pose"]["matrix"])
+
+
+def measured_normal(client, world, feature):
+    return np.array(
+        client.get(f"{world}/features/{feature}").json()["latest_measurement"]["measured"]["normal"]
+    )
+
+
+def test_conditioned_frames_follow_their_feature(client, cell):
+    tilted = pose_from_rotation_translation(
+        Rotation.from_rotvec([0.3, 0.2, 0]).as_matrix(), [0.05, 0.05, 0.15]
+    )
+    client.post(
+        f"{cell}/nodes",
+        json={
+            "name": "axis",
+            "kind": "frame",
+            "parent": "block",
+            "pose": {"matrix": tilted.tolist()},
+        },
+    )
+    truth = measure_truth(client, cell)
+    out = client.post(f"{cell}/nodes/axis/condition", json={"feature": "top", "type": "C6"})
+    assert out.status_code == 200, out.text
+    z = frame_world(client, cell, "axis")[:3, 2]
+    np.testing.assert_allclose(z, measured_normal(client, cell, "top"), atol=1e-12)
+    np.testing.assert_allclose(
+        frame_world(client, cell, "axis")[:3, 3], (NOMINAL @ tilted)[:3, 3], atol=1e-12
+    )  # a rotation only
+    props = client.get(f"{cell}/nodes/axis").json()["properties"]
+    assert props["condition"] == {"feature": "top", "type": "C6"}
+
+    # Measured again (tilted by a further 2 mrad): the frame is re-derived with it.
+    rng = np.random.default_rng(5)
+    retilt = truth @ pose_from_rotation_translation(
+        Rotation.from_rotvec([0.002, 0, 0]).as_matrix(), [0, 0, 0]
+    )
+    P = face_points(rng, [0, 0, 1], -0.2, retilt)
+    m = client.post(
+        f"{cell}/features/top/measurements",
+        json={"points": P.tolist(), "outside_point": [0.6, 0.3, 1.0]},
+    ).json()
+    assert m["rederived"] == ["axis"]
+    np.testing.assert_allclose(
+        frame_world(client, cell, "axis")[:3, 2], measured_normal(client, cell, "top"), atol=1e-12
+    )
+
+    # The owner recalibrated: still conditioned on the measured feature.
+    cal = client.post(
+        f"{cell}/nodes/block/calibrate", json={"features": list(FACES), "apply": True}
+    ).json()
+    assert cal["rederived"] == ["axis"]
+    np.testing.assert_allclose(
+        frame_world(client, cell, "axis")[:3, 2], measured_normal(client, cell, "top"), atol=1e-12
+    )
+
+
+def test_c3_puts_the_origin_on_the_plane_and_bad_conditions_are_422(client, cell):
+    client.post(
+        f"{cell}/nodes",
+        json={
+            "name": "mark",
+            "kind": "frame",
+            "parent": "block",
+            "pose": {"position": [0.05, 0.05, 0.3], "quaternion": [0, 0, 0, 1]},
+        },
+    )
+    preview = client.post(
+        f"{cell}/nodes/mark/condition",
+        json={"feature": "top", "type": "C3", "source": "nominal", "apply": False},
+    ).json()
+    np.testing.assert_allclose(
+        np.array(preview["pose"]["matrix"])[:3, 3], (NOMINAL[:3, 3] + [0.05, 0.05, 0.2]), atol=1e-12
+    )
+    before = snapshot(client, cell)
+    assert (
+        client.post(
+            f"{cell}/nodes/mark/condition", json={"feature": "top", "type": "C6"}
+        ).status_code
+        == 422
+    )  # unmeasured
+    assert (
+        client.post(
+            f"{cell}/nodes/mark/condition",
+            json={"feature": "top", "type": "C13", "source": "nominal"},
+        ).status_code
+        == 422
+    )  # C13 needs a circle
+    assert (
+        client.post(
+            f"{cell}/nodes/table/condition",
+            json={"feature": "top", "type": "C3", "source": "nominal"},
+        ).status_code
+        == 422
+    )  # the table carries the owner
+    assert snapshot(client, cell) == before
