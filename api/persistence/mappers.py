@@ -36,6 +36,17 @@ def node_values(node: Node) -> dict[str, Any]:
     }
 
 
+def node_state(node: Node) -> dict[str, Any]:
+    """What the change log keeps of a node: enough to rebuild the tree at a revision."""
+    return {
+        "kind": node.kind.value,
+        "parent": node.parent,
+        "affixment": node.affixment.value,
+        "pose": flat_pose(node.pose),
+        "nominal_pose": flat_pose(node.nominal_pose),
+    }
+
+
 def node_from_values(values: Any) -> Node:
     """A node from a row mapping (trusted: it was validated when written)."""
     kind = NodeKind(values["kind"])

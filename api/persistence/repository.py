@@ -2,15 +2,16 @@
 
 from __future__ import annotations
 
-from collections.abc import Iterable
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 from datetime import datetime
+from typing import Any
 
 from sqlalchemy import Table, bindparam, delete, func, insert, select, update
 from sqlalchemy.orm import Session
 
-from api.persistence.mappers import node_from_values, node_values
-from api.persistence.tables import NodeRow, WorldRow, utcnow
+from api.persistence.mappers import node_from_values, node_state, node_values
+from api.persistence.tables import ChangeRow, NodeRow, WorldRow, utcnow
 from rworld.errors import DuplicateNameError, NotFoundError
 from rworld.model.tree import Node, WorldTree
 
@@ -143,11 +144,13 @@ def load_tree(session: Session, world: WorldRecord | tuple[int, int]) -> WorldTr
 
 
 def insert_nodes(session: Session, world_id: int, nodes: Iterable[Node]) -> None:
-    """Insert nodes in one statement (executemany)."""
+    """Insert nodes in one statement (executemany), and log them as created."""
     now = utcnow()
+    nodes = list(nodes)
     values = [{**node_values(n), "world_id": world_id, "created_at": now} for n in nodes]
     if values:
         session.execute(insert(NodeRow), values)
+        log_changes(session, world_id, [(n.name, node_state(n)) for n in nodes], "created")
 
 
 _NODE_TABLE: Table = NodeRow.__table__  # type: ignore[assignment]
@@ -178,13 +181,63 @@ _UPDATE_NODE = (
 def update_nodes(session: Session, world_id: int, nodes: Iterable[Node]) -> None:
     """Write the stored state of changed nodes (one executemany UPDATE)."""
     rows = []
+    nodes = list(nodes)
     for node in nodes:
         values = node_values(node)
         rows.append({"key_world": world_id, "key_name": values.pop("name"), **values})
     if rows:
         session.execute(_UPDATE_NODE, rows)
+        log_changes(session, world_id, [(n.name, node_state(n)) for n in nodes], "changed")
 
 
-def delete_node(session: Session, world_id: int, name: str) -> None:
-    """Delete a node row; the database cascades down its subtree."""
+def delete_node(session: Session, world_id: int, name: str, removed: Sequence[str] = ()) -> None:
+    """Delete a node row; the database cascades down its subtree (``removed``, logged)."""
     session.execute(delete(NodeRow).where(NodeRow.world_id == world_id, NodeRow.name == name))
+    log_changes(session, world_id, [(n, None) for n in (removed or [name])], "deleted")
+
+
+# ------------------------------------------------------------------ change log
+CHANGE_KEY = "rworld.change"
+"""``session.info`` key of the change being written: its revision, action and reason."""
+
+
+def note_change(session: Session, revision: int, action: str | None = None, **reason: Any) -> None:
+    """Say what the current write transaction is (``writing`` does, services refine)."""
+    current = session.info.get(CHANGE_KEY)
+    if current is None or current["revision"] != revision:
+        session.info[CHANGE_KEY] = {"revision": revision, "action": action, "reason": reason}
+        return
+    if action is not None:
+        current["action"] = action
+    current["reason"].update(reason)
+
+
+def log_changes(
+    session: Session,
+    world_id: int,
+    states: Sequence[tuple[str, dict[str, Any] | None]],
+    default_action: str,
+) -> None:
+    """One change row a node, at the transaction's revision (see :func:`note_change`)."""
+    change = session.info.get(CHANGE_KEY)
+    if change is None or not states:
+        return
+    now = utcnow()
+    action = change["action"] or default_action
+    if default_action in ("created", "deleted"):
+        action = default_action
+    session.execute(
+        insert(ChangeRow),
+        [
+            {
+                "world_id": world_id,
+                "revision": change["revision"],
+                "node_name": name,
+                "action": action,
+                "reason": change["reason"],
+                "state": state,
+                "created_at": now,
+            }
+            for name, state in states
+        ],
+    )

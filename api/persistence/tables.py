@@ -17,6 +17,7 @@ from sqlalchemy import (
     Float,
     ForeignKey,
     ForeignKeyConstraint,
+    Index,
     Integer,
     LargeBinary,
     MetaData,
@@ -155,4 +156,27 @@ class CalibrationRow(Base):
     pose_after: Mapped[list[float]] = mapped_column(JSON)
     covariance: Mapped[list[list[float]] | None] = mapped_column(JSON, nullable=True)
     world_revision: Mapped[int] = mapped_column(Integer)
+    created_at: Mapped[datetime] = mapped_column(DateTime(timezone=True), default=utcnow)
+
+
+class ChangeRow(Base):
+    """One change of one node at one world revision: the change feed's events, and
+    the states a lookup at an earlier revision is answered from.
+
+    ``state`` is the node's stored state after the change (parent, affixment, pose,
+    nominal pose, kind) or null once deleted. The id is the event id.
+    """
+
+    __tablename__ = "change"
+    __table_args__ = (
+        Index("ix_change_world_id_node_name_revision", "world_id", "node_name", "revision"),
+    )
+
+    id: Mapped[int] = mapped_column(Integer, primary_key=True)
+    world_id: Mapped[int] = mapped_column(ForeignKey("world.id", ondelete="CASCADE"), index=True)
+    revision: Mapped[int] = mapped_column(Integer)
+    node_name: Mapped[str] = mapped_column(String(128))
+    action: Mapped[str] = mapped_column(String(32))
+    reason: Mapped[dict[str, Any]] = mapped_column(JSON)
+    state: Mapped[dict[str, Any] | None] = mapped_column(JSON, nullable=True)
     created_at: Mapped[datetime] = mapped_column(DateTime(timezone=True), default=utcnow)

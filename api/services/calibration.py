@@ -220,8 +220,6 @@ def calibrate(
         residuals = residuals_by_feature(list(used), registration)
         record_id = None
         if apply:
-            (changed,) = tree.edit(node, pose=correction.T_parent_after)
-            repo.update_nodes(session, view.world_id, [changed])
             record_id = crepo.add_calibration(
                 session,
                 view.world_id,
@@ -249,6 +247,9 @@ def calibrate(
                     "world_revision": view.revision,
                 },
             )
+            view.note("calibrated", calibration=record_id)
+            (changed,) = tree.edit(node, pose=correction.T_parent_after)
+            repo.update_nodes(session, view.world_id, [changed])
         out = {
             "pose": pose_out(correction.T_world_measured),
             "nominal_pose": pose_out(correction.T_world_before),
@@ -345,8 +346,6 @@ def revert(
             pose = pose_from_flat(
                 crepo.calibration(session, view.world_id, node, record_id).pose_after
             )
-        (changed,) = view.tree.edit(node, pose=pose)
-        repo.update_nodes(session, view.world_id, [changed])
         record_id = crepo.add_calibration(
             session,
             view.world_id,
@@ -363,6 +362,9 @@ def revert(
                 "world_revision": view.revision,
             },
         )
+        view.note("reverted", calibration=record_id, to=to)
+        (changed,) = view.tree.edit(node, pose=pose)
+        repo.update_nodes(session, view.world_id, [changed])
         out = {"node": node_out(view.tree, view.tree.node(node)), "calibration": record_id}
     return out
 
@@ -427,6 +429,7 @@ def condition(
             node = tree.node(frame)
             remembered = {"feature": feature_name, "type": ctype} if source == "measured" else None
             properties = FrameProperties(getattr(node.properties, "part_of", None), remembered)
+            view.note("conditioned", feature=feature_name, type=ctype)
             (changed,) = tree.edit(frame, properties=properties, pose=T_parent_new)
             repo.update_nodes(session, view.world_id, [changed])
         return {
@@ -454,6 +457,7 @@ def rederive(session: Session, view: WorldView, features: set[str]) -> list[str]
         _, T_parent_new = _conditioned_pose(
             session, tree, node.name, feature, condition_of["type"], "measured"
         )
+        view.note("rederived", feature=condition_of["feature"])
         (changed,) = tree.edit(node.name, pose=T_parent_new)
         repo.update_nodes(session, view.world_id, [changed])
         done.append(node.name)

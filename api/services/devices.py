@@ -69,6 +69,7 @@ def set_joints(
 ) -> dict[str, Any]:
     """Move the joints: the device row and its link rows are written, nothing else."""
     with writing(session, cache, world) as view:
+        view.note("joints", device=name)
         changed = devices.set_joint_values(view.tree, name, values)
         repo.update_nodes(session, view.world_id, changed)
     return _joints_out(view.tree, name, view.revision)

@@ -159,6 +159,7 @@ def patch_node(
                 f"{name!r}"
             )
         merged = merge_properties(node.kind, node.properties, properties) if properties else None
+        view.note("edited")
         (final,) = tree.edit(name, merged, nominal_pose, pose)
         repo.update_nodes(session, view.world_id, [final])
     return node_out(view.tree, final)
@@ -175,7 +176,7 @@ def delete_node(
     with writing(session, cache, world) as view:
         expect.check(view.tree.node(name))
         removed = view.tree.remove(name, cascade=cascade)
-        repo.delete_node(session, view.world_id, name)
+        repo.delete_node(session, view.world_id, name, removed)
         revision = view.revision
     return {"deleted": removed, "revision": revision}
 
@@ -191,6 +192,7 @@ def move_node(
 ) -> dict[str, Any]:
     with writing(session, cache, world) as view:
         expect.check(view.tree.node(name))
+        view.note("moved", node=name, relative_to=relative_to)
         changed = view.tree.move(name, target, relative_to)
         repo.update_nodes(session, view.world_id, changed)
         revision = view.revision
@@ -213,6 +215,7 @@ def attach_node(
 ) -> dict[str, Any]:
     with writing(session, cache, world) as view:
         expect.check(view.tree.node(name))
+        view.note("attached", parent=parent, affixment=affixment, keep=keep)
         changed = view.tree.attach(name, parent, affixment, keep)
         repo.update_nodes(session, view.world_id, changed)
     return node_out(view.tree, view.tree.node(name))
@@ -227,6 +230,7 @@ def detach_node(
 ) -> dict[str, Any]:
     with writing(session, cache, world) as view:
         expect.check(view.tree.node(name))
+        view.note("detached")
         changed = view.tree.detach(name)
         repo.update_nodes(session, view.world_id, changed)
     return node_out(view.tree, view.tree.node(name))

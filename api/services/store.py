@@ -17,6 +17,7 @@ import threading
 from collections.abc import Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass
+from typing import Any
 
 from sqlalchemy import Engine
 from sqlalchemy.orm import Session
@@ -33,6 +34,12 @@ class WorldView:
     world_id: int
     tree: WorldTree
     revision: int
+    session: Session | None = None
+
+    def note(self, action: str, **reason: Any) -> None:
+        """Say what this write is, for the change feed ("moved", "calibrated", ...)."""
+        if self.session is not None:
+            repo.note_change(self.session, self.revision, action, **reason)
 
 
 class ChangeProbe:
@@ -179,7 +186,8 @@ def writing(session: Session, cache: TreeCache, world_name: str) -> Iterator[Wor
         tree = cache.fresh(session, world.id, world.revision - 1)
         start = tree.revision
         try:
-            yield WorldView(world.id, tree, world.revision)
+            repo.note_change(session, world.revision)
+            yield WorldView(world.id, tree, world.revision, session)
             tree.revision = world.revision
             session.commit()
         except BaseException:
