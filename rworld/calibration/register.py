@@ -44,7 +44,7 @@ from numpy.typing import NDArray
 from rworld.errors import DegenerateGeometryError, InvalidGeometryError, UnderdeterminedError
 from rworld.geometry import tolerance
 from rworld.geometry.features import Feature, Line, Plane, Point, feature_from_dict
-from rworld.geometry.fitting import perpendicular_basis
+from rworld.geometry.fitting import COVARIANCE_PARAMETERS, FitResult, perpendicular_basis
 from rworld.geometry.intersect import (
     line_line_closest_points,
     line_plane_intersection,
@@ -113,6 +113,7 @@ class Registration:
     oriented: bool
     n_pairs: int
     n_points: int = 0
+    covariance_source: str | None = None
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready body of ``POST /geometry/register``.
@@ -149,6 +150,7 @@ class Registration:
             "oriented": self.oriented,
             "n_pairs": self.n_pairs,
             "n_points": self.n_points,
+            "covariance_source": self.covariance_source,
         }
 
 
@@ -193,13 +195,61 @@ def _pose(R: Array, t: Array) -> Array:
     return T
 
 
-def _check_pairs(pairs: Sequence[tuple[Feature, Feature]]) -> list[tuple[Feature, Feature]]:
+#: Number of canonical parameters of a measured feature's covariance, by kind (the
+#: order of ``rworld.geometry.fitting.COVARIANCE_PARAMETERS``: plane normal, offset;
+#: line point, direction; point centre).
+FEATURE_PARAMETERS = {"plane": 4, "line": 6, "point": 3}
+
+
+def _feature_covariance(value: Any, kind: str, i: int) -> Array:
+    p = FEATURE_PARAMETERS[kind]
+    try:
+        C = np.asarray(value, dtype=float)
+    except (TypeError, ValueError) as exc:
+        raise InvalidGeometryError(f"pair {i}: covariance must be numbers: {exc}") from exc
+    if C.shape != (p, p):
+        raise InvalidGeometryError(
+            f"pair {i}: the covariance of a {kind} is {p}×{p} (its canonical parameters "
+            f"{', '.join(COVARIANCE_PARAMETERS[kind])}), got shape {C.shape}"
+        )
+    if not np.all(np.isfinite(C)):
+        raise InvalidGeometryError(f"pair {i}: covariance contains NaN or infinite values")
+    scale = max(float(np.max(np.abs(C))), np.finfo(float).tiny)
+    if float(np.max(np.abs(C - C.T))) > tolerance.COVARIANCE_SYMMETRY * scale or np.any(
+        np.diag(C) < 0.0
+    ):
+        raise InvalidGeometryError(
+            f"pair {i}: covariance must be symmetric with a non-negative diagonal"
+        )
+    return 0.5 * (C + C.T)
+
+
+def _parse_pairs(
+    pairs: Sequence[Any],
+) -> tuple[list[tuple[Feature, Feature]], list[Array | None]]:
+    """(nominal, measured) pairs and each measured feature's covariance (or None).
+
+    A pair is ``(nominal, measured)`` or ``(nominal, measured, covariance)``; the
+    measured element may be a :class:`~rworld.geometry.fitting.FitResult`, whose
+    feature and covariance are used (an explicit third element wins).
+    """
     out: list[tuple[Feature, Feature]] = []
+    covs: list[Array | None] = []
     for i, pair in enumerate(pairs):
         try:
-            nominal, measured = pair
-        except (TypeError, ValueError):
-            raise InvalidGeometryError(f"pair {i} must be (nominal, measured) features") from None
+            items = tuple(pair)
+        except TypeError:
+            items = ()
+        if len(items) not in (2, 3):
+            raise InvalidGeometryError(
+                f"pair {i} must be (nominal, measured) or (nominal, measured, covariance)"
+            )
+        nominal, measured = items[0], items[1]
+        cov: Any = items[2] if len(items) == 3 else None
+        if isinstance(measured, FitResult):
+            if cov is None:
+                cov = measured.covariance
+            measured = measured.feature
         if not isinstance(nominal, (Plane, Line, Point)) or type(nominal) is not type(measured):
             raise InvalidGeometryError(
                 f"pair {i}: frames are registered from plane, line or point pairs of one kind, "
@@ -207,11 +257,16 @@ def _check_pairs(pairs: Sequence[tuple[Feature, Feature]]) -> list[tuple[Feature
                 f"{getattr(measured, 'kind', type(measured).__name__)}"
             )
         out.append((nominal, measured))
+        covs.append(None if cov is None else _feature_covariance(cov, nominal.kind, i))
     if not out:
         raise UnderdeterminedError(
             "no feature pairs given; a frame needs e.g. 3 planes, 2 lines or 3 points"
         )
-    return out
+    return out, covs
+
+
+def _check_pairs(pairs: Sequence[Any]) -> list[tuple[Feature, Feature]]:
+    return _parse_pairs(pairs)[0]
 
 
 def _counts(pairs: Sequence[tuple[Feature, Feature]]) -> str:
@@ -336,6 +391,170 @@ def _pose_covariance(
     return 0.5 * (cov + cov.T), ssr
 
 
+# --------------------------------------------------------------------------- propagation
+
+
+def _feature_parameters(f: Feature) -> Array:
+    """The canonical parameter vector of a plane, line or point (fit covariance order)."""
+    if isinstance(f, Plane):
+        return np.append(f.normal, f.offset)
+    if isinstance(f, Line):
+        return np.concatenate([f.point, f.direction])
+    return np.array(f.center, dtype=float)  # type: ignore[union-attr]
+
+
+def _feature_from_parameters(kind: str, y: Array) -> Feature:
+    if kind == "plane":
+        return Plane(y[:3], float(y[3]))
+    if kind == "line":
+        return Line(y[:3], y[3:])
+    return Point(y)
+
+
+def _offsets(pairs: list[tuple[Feature, Feature]]) -> tuple[list[int], int]:
+    offsets, n = [], 0
+    for nominal, _ in pairs:
+        offsets.append(n)
+        n += FEATURE_PARAMETERS[nominal.kind]
+    return offsets, n
+
+
+def _rotation_jacobian(a: Array, q: Array, dq: Array) -> Array:
+    """dθ/dy of the Kabsch rotation maximising Σ qₖ·(R aₖ), by implicit differentiation.
+
+    ``a`` (K, 3) the rotated nominal vectors R aₖ, ``q`` (K, 3) the measured ones,
+    ``dq`` (K, 3, m) their derivatives with respect to the measured parameters y.
+    The optimum satisfies Σ âₖ × qₖ = 0; with R ← exp([δθ]×) R that gives
+    (Σ (âₖ·qₖ) I − âₖ qₖᵀ) δθ = Σ âₖ × δqₖ.
+    """
+    K = np.einsum("ki,ki->", a, q) * np.eye(3) - a.T @ q
+    G = np.zeros((3, dq.shape[2]))
+    for ak, dqk in zip(a, dq, strict=True):
+        G += _skew(ak) @ dqk
+    return np.asarray(np.linalg.solve(K, G), dtype=float)
+
+
+def _block_diagonal(covs: list[Array | None], n: int) -> Array:
+    S = np.zeros((n, n))
+    k = 0
+    for C in covs:
+        assert C is not None
+        m = len(C)
+        S[k : k + m, k : k + m] = C
+        k += m
+    return S
+
+
+def _propagate(L: Array, covs: list[Array | None]) -> Array:
+    cov = L @ _block_diagonal(covs, L.shape[1]) @ L.T
+    return np.asarray(0.5 * (cov + cov.T), dtype=float)
+
+
+def _pose_jacobian_oriented(pairs: list[tuple[Feature, Feature]], R: Array, t: Array) -> Array:
+    """d(δθ, δt)/dy (6, m) of the C2 solve with respect to the measured parameters y.
+
+    First order through both steps as computed: the Kabsch rotation (directions and
+    centred points), then the least-squares translation, whose normal equations
+    Σ aₖ(aₖ·t − bₖ) = 0 are differentiated implicitly in t, in the rotation (through
+    the rotated nominal normals and points) and in the measured offsets, points and
+    line directions (through the projector I − d dᵀ of each line's two rows).
+    """
+    offsets, m = _offsets(pairs)
+    I3 = np.eye(3)
+    A, Q, dQ = [], [], []
+    for (nominal, measured), k in zip(pairs, offsets, strict=True):
+        if isinstance(nominal, (Plane, Line)):
+            plane = isinstance(nominal, Plane)
+            A.append(R @ (nominal.normal if plane else nominal.direction))  # type: ignore[union-attr]
+            Q.append(measured.normal if plane else measured.direction)  # type: ignore[union-attr]
+            d = np.zeros((3, m))
+            # the measured unit vector moves only across itself (normalisation)
+            tangent = I3 - np.outer(Q[-1], Q[-1])
+            if plane:
+                d[:, k : k + 3] = tangent
+            else:
+                d[:, k + 3 : k + 6] = tangent
+            dQ.append(d)
+    points = [i for i, (n, _) in enumerate(pairs) if isinstance(n, Point)]
+    if len(points) >= 2:
+        Pn = np.array([pairs[i][0].center for i in points])  # type: ignore[union-attr]
+        Pm = np.array([pairs[i][1].center for i in points])  # type: ignore[union-attr]
+        mean_d = np.zeros((3, m))
+        for i in points:
+            mean_d[:, offsets[i] : offsets[i] + 3] += I3 / len(points)
+        for j, i in enumerate(points):
+            A.append(R @ (Pn[j] - Pn.mean(axis=0)))
+            Q.append(Pm[j] - Pm.mean(axis=0))
+            d = -mean_d.copy()
+            d[:, offsets[i] : offsets[i] + 3] += I3
+            dQ.append(d)
+    L_rot = _rotation_jacobian(np.array(A), np.array(Q), np.array(dQ))
+    M = np.zeros((3, 3))
+    C_rot = np.zeros((3, 3))
+    C_y = np.zeros((3, m))
+    for (nominal, measured), k in zip(pairs, offsets, strict=True):
+        if isinstance(nominal, Plane):
+            a = R @ nominal.normal
+            s = float(a @ t) - (nominal.offset - measured.offset)  # type: ignore[union-attr]
+            M += np.outer(a, a)
+            C_rot += -s * _skew(a) + np.outer(a, np.cross(a, t))
+            C_y[:, k + 3] += a
+            # Plane(n, c) divides c by |n|: a change of n along itself rescales c
+            C_y[:, k : k + 3] -= measured.offset * np.outer(a, measured.normal)  # type: ignore[union-attr]
+        elif isinstance(nominal, Line):
+            d = measured.direction  # type: ignore[union-attr]
+            P = I3 - np.outer(d, d)
+            x = R @ nominal.point
+            w = t + x - measured.point  # type: ignore[union-attr]
+            M += P
+            C_rot -= P @ _skew(x)
+            C_y[:, k : k + 3] -= P
+            C_y[:, k + 3 : k + 6] -= (float(d @ w) * I3 + np.outer(d, w)) @ P
+        else:
+            x = R @ nominal.center  # type: ignore[union-attr]
+            M += I3
+            C_rot -= _skew(x)
+            C_y[:, k : k + 3] -= I3
+    L_t = -np.linalg.solve(M, C_rot @ L_rot + C_y)
+    return np.vstack([L_rot, L_t])
+
+
+def _intersection_jacobian(
+    pairs: list[tuple[Feature, Feature]],
+    plan: list[tuple[str, tuple[int, ...], Array, str]],
+) -> Array:
+    """d(measured intersection points)/dy (3K, m), by central differences per feature."""
+    offsets, m = _offsets(pairs)
+    J = np.zeros((3 * len(plan), m))
+    measured = [f for _, f in pairs]
+    for e, (op, idx, _, _) in enumerate(plan):
+        for pos, i in enumerate(idx):
+            y = _feature_parameters(measured[i])
+            kind = measured[i].kind
+            for k in range(len(y)):
+                h = tolerance.INTERSECTION_DIFFERENCE_STEP * max(1.0, abs(float(y[k])))
+                values = []
+                for sign in (1.0, -1.0):
+                    yk = y.copy()
+                    yk[k] += sign * h
+                    feats = [measured[j] for j in idx]
+                    feats[pos] = _feature_from_parameters(kind, yk)
+                    values.append(_measured_intersection(op, feats))
+                J[3 * e : 3 * e + 3, offsets[i] + k] = (values[0] - values[1]) / (2.0 * h)
+    return J
+
+
+def _pose_jacobian_points(Pn: Array, Pm: Array, R: Array, J_points: Array) -> Array:
+    """d(δθ, δt)/dy (6, m) of the point registration (Kabsch on centred points)."""
+    K = len(Pn)
+    dX = J_points.reshape(K, 3, -1)
+    mean_d = dX.mean(axis=0)
+    cn = Pn.mean(axis=0)
+    L_rot = _rotation_jacobian((Pn - cn) @ R.T, Pm - Pm.mean(axis=0), dX - mean_d)
+    L_t = mean_d + _skew(R @ cn) @ L_rot
+    return np.vstack([L_rot, L_t])
+
+
 def _pair_residuals(
     pairs: list[tuple[Feature, Feature]], R: Array, t: Array
 ) -> tuple[Array, tuple[float | None, ...], tuple[str, ...]]:
@@ -368,6 +587,7 @@ def _result(
     oriented: bool,
     n_pairs: int,
     n_points: int = 0,
+    covariance_source: str = "residuals",
 ) -> Registration:
     return Registration(
         pose=_pose(R, t),
@@ -381,6 +601,7 @@ def _result(
         oriented=oriented,
         n_pairs=n_pairs,
         n_points=n_points,
+        covariance_source=covariance_source if covariance is not None else None,
     )
 
 
@@ -402,19 +623,78 @@ def register_oriented(pairs: Sequence[tuple[Feature, Feature]]) -> Registration:
     UnderdeterminedError
         No direction at all (a single point).
     """
-    pairs = _check_pairs(pairs)
+    pairs, covs = _parse_pairs(pairs)
     R = _rotation_oriented(pairs)
     t = _solve_translation(pairs, R)
     residuals, angular, labels = _pair_residuals(pairs, R, t)
-    cov, _ = _pose_covariance(pairs, R, t)
-    return _result(R, t, residuals, angular, labels, cov, "orthogonal", True, len(pairs))
+    if all(c is not None for c in covs):
+        cov: Array | None = _propagate(_pose_jacobian_oriented(pairs, R, t), covs)
+        source = "features"
+    else:
+        cov, _ = _pose_covariance(pairs, R, t)
+        source = "residuals"
+    return _result(R, t, residuals, angular, labels, cov, "orthogonal", True, len(pairs), 0, source)
 
 
 # --------------------------------------------------------------------------- C1
 
 
+def _intersection_plan(
+    nominals: Sequence[Feature],
+) -> list[tuple[str, tuple[int, ...], Array, str]]:
+    """Which intersection points C1 forms, decided on the nominal features only.
+
+    Each entry is (operation, pair indices, nominal point, label); the measured point
+    is the same operation on the measured features (:func:`_measured_intersection`).
+    """
+    plan: list[tuple[str, tuple[int, ...], Array, str]] = []
+    planes = [i for i, f in enumerate(nominals) if isinstance(f, Plane)]
+    lines = [i for i, f in enumerate(nominals) if isinstance(f, Line)]
+    for i, n in enumerate(nominals):
+        if isinstance(n, Point):
+            plan.append(("point", (i,), n.center, f"point {i}"))
+    for i, j in combinations(lines, 2):
+        li, lj = nominals[i], nominals[j]
+        sine = float(np.linalg.norm(np.cross(li.direction, lj.direction)))  # type: ignore[union-attr]
+        if sine < tolerance.C1_MIN_SINE:
+            continue
+        a1, a2 = line_line_closest_points(li, lj)  # type: ignore[arg-type]
+        if float(np.linalg.norm(a1 - a2)) <= tolerance.INTERSECTING_LINES_DISTANCE:
+            plan.append(("lines_mid", (i, j), 0.5 * (a1 + a2), f"line {i} x line {j}"))
+        else:
+            plan.append(("lines_1", (i, j), a1, f"line {i} nearest line {j}"))
+            plan.append(("lines_2", (i, j), a2, f"line {j} nearest line {i}"))
+    for i in lines:
+        for j in planes:
+            li, pj = nominals[i], nominals[j]
+            if abs(float(li.direction @ pj.normal)) < tolerance.C1_MIN_SINE:  # type: ignore[union-attr]
+                continue
+            plan.append(
+                ("line_plane", (i, j), line_plane_intersection(li, pj), f"line {i} x plane {j}")  # type: ignore[arg-type]
+            )
+    for i, j, k in combinations(planes, 3):
+        N = np.vstack([nominals[x].normal for x in (i, j, k)])  # type: ignore[union-attr]
+        if abs(float(np.linalg.det(N))) < tolerance.C1_MIN_SINE:
+            continue
+        x = three_planes_intersection(*(nominals[x] for x in (i, j, k)))  # type: ignore[arg-type]
+        plan.append(("planes", (i, j, k), x, f"planes {i}, {j}, {k}"))
+    return plan
+
+
+def _measured_intersection(op: str, features: Sequence[Feature]) -> Array:
+    """The intersection point ``op`` of :func:`_intersection_plan` on ``features``."""
+    if op == "point":
+        return features[0].center  # type: ignore[union-attr]
+    if op.startswith("lines"):
+        b1, b2 = line_line_closest_points(*features)  # type: ignore[arg-type]
+        return 0.5 * (b1 + b2) if op == "lines_mid" else b1 if op == "lines_1" else b2
+    if op == "line_plane":
+        return line_plane_intersection(*features)  # type: ignore[arg-type]
+    return three_planes_intersection(*features)  # type: ignore[arg-type]
+
+
 def intersection_points(
-    pairs: Sequence[tuple[Feature, Feature]],
+    pairs: Sequence[Any],
 ) -> tuple[Array, Array, tuple[str, ...]]:
     """Corresponding nominal and measured points from features without orientation (4.2).
 
@@ -434,47 +714,11 @@ def intersection_points(
         Which features each point came from.
     """
     pairs = _check_pairs(pairs)
-    nom: list[Array] = []
-    mea: list[Array] = []
-    labels: list[str] = []
-    planes = [i for i, p in enumerate(pairs) if isinstance(p[0], Plane)]
-    lines = [i for i, p in enumerate(pairs) if isinstance(p[0], Line)]
-    for i, (n, m) in enumerate(pairs):
-        if isinstance(n, Point):
-            nom.append(n.center)
-            mea.append(m.center)  # type: ignore[union-attr]
-            labels.append(f"point {i}")
-    for i, j in combinations(lines, 2):
-        li, lj = pairs[i][0], pairs[j][0]
-        sine = float(np.linalg.norm(np.cross(li.direction, lj.direction)))  # type: ignore[union-attr]
-        if sine < tolerance.C1_MIN_SINE:
-            continue
-        a1, a2 = line_line_closest_points(li, lj)  # type: ignore[arg-type]
-        b1, b2 = line_line_closest_points(pairs[i][1], pairs[j][1])  # type: ignore[arg-type]
-        if float(np.linalg.norm(a1 - a2)) <= tolerance.INTERSECTING_LINES_DISTANCE:
-            nom.append(0.5 * (a1 + a2))
-            mea.append(0.5 * (b1 + b2))
-            labels.append(f"line {i} x line {j}")
-        else:
-            nom.extend([a1, a2])
-            mea.extend([b1, b2])
-            labels.extend([f"line {i} nearest line {j}", f"line {j} nearest line {i}"])
-    for i in lines:
-        for j in planes:
-            li, pj = pairs[i][0], pairs[j][0]
-            if abs(float(li.direction @ pj.normal)) < tolerance.C1_MIN_SINE:  # type: ignore[union-attr]
-                continue
-            nom.append(line_plane_intersection(li, pj))  # type: ignore[arg-type]
-            mea.append(line_plane_intersection(pairs[i][1], pairs[j][1]))  # type: ignore[arg-type]
-            labels.append(f"line {i} x plane {j}")
-    for i, j, k in combinations(planes, 3):
-        N = np.vstack([pairs[x][0].normal for x in (i, j, k)])  # type: ignore[union-attr]
-        if abs(float(np.linalg.det(N))) < tolerance.C1_MIN_SINE:
-            continue
-        nom.append(three_planes_intersection(*(pairs[x][0] for x in (i, j, k))))  # type: ignore[arg-type]
-        mea.append(three_planes_intersection(*(pairs[x][1] for x in (i, j, k))))  # type: ignore[arg-type]
-        labels.append(f"planes {i}, {j}, {k}")
-    return np.array(nom).reshape(-1, 3), np.array(mea).reshape(-1, 3), tuple(labels)
+    plan = _intersection_plan([n for n, _ in pairs])
+    nom = [x for _, _, x, _ in plan]
+    mea = [_measured_intersection(op, [pairs[i][1] for i in idx]) for op, idx, _, _ in plan]
+    labels = tuple(label for *_, label in plan)
+    return np.array(nom).reshape(-1, 3), np.array(mea).reshape(-1, 3), labels
 
 
 def register_points(nominal: Array, measured: Array) -> tuple[Array, Array]:
@@ -513,8 +757,13 @@ def register_unoriented(pairs: Sequence[tuple[Feature, Feature]]) -> Registratio
     DegenerateGeometryError
         The intersection points are collinear.
     """
-    pairs = _check_pairs(pairs)
-    Pn, Pm, labels = intersection_points(pairs)
+    pairs, covs = _parse_pairs(pairs)
+    plan = _intersection_plan([n for n, _ in pairs])
+    Pn = np.array([x for _, _, x, _ in plan]).reshape(-1, 3)
+    Pm = np.array(
+        [_measured_intersection(op, [pairs[i][1] for i in idx]) for op, idx, _, _ in plan]
+    ).reshape(-1, 3)
+    labels = tuple(label for *_, label in plan)
     if len(Pn) < 3:
         raise UnderdeterminedError(
             f"{_counts(pairs)} yield only {len(Pn)} intersection point(s); without "
@@ -524,8 +773,14 @@ def register_unoriented(pairs: Sequence[tuple[Feature, Feature]]) -> Registratio
         )
     R, t = register_points(Pn, Pm)
     residuals = np.linalg.norm(Pn @ R.T + t - Pm, axis=1)
-    point_pairs = [(Point(a), Point(b)) for a, b in zip(Pn, Pm, strict=True)]
-    cov, _ = _pose_covariance(point_pairs, R, t)  # type: ignore[arg-type]
+    if all(c is not None for c in covs):
+        L = _pose_jacobian_points(Pn, Pm, R, _intersection_jacobian(pairs, plan))
+        cov: Array | None = _propagate(L, covs)
+        source = "features"
+    else:
+        point_pairs = [(Point(a), Point(b)) for a, b in zip(Pn, Pm, strict=True)]
+        cov, _ = _pose_covariance(point_pairs, R, t)  # type: ignore[arg-type]
+        source = "residuals"
     return _result(
         R,
         t,
@@ -537,6 +792,7 @@ def register_unoriented(pairs: Sequence[tuple[Feature, Feature]]) -> Registratio
         False,
         len(pairs),
         len(Pn),
+        source,
     )
 
 
@@ -664,6 +920,7 @@ def register_unconstrained(
         oriented=oriented,
         n_pairs=len(pairs),
         n_points=0 if oriented else len(groups),
+        covariance_source=None if cov is None else "residuals",
     )
 
 

@@ -196,3 +196,14 @@ SAT_PARALLEL = 1e-12
 #: A direction whose norm is within this of 1 is a unit vector to round-off and is kept
 #: as given (normalising it again would change its last bits on every round trip).
 UNIT_ROUNDOFF = 1e-15
+
+#: A covariance passed with a measured feature is refused as not symmetric when
+#: max |C − Cᵀ| exceeds this times its largest entry (serialised matrices round-trip
+#: far below it; a transposed or mistyped entry does not).
+COVARIANCE_SYMMETRY = 1e-9
+
+#: Central-difference step (relative: metres for lengths, 1 for unit vectors, scaled by
+#: max(1, |value|)) used to differentiate the C1 intersection points with respect to the
+#: measured features' parameters: truncation ~ step² ≈ 1e-14, round-off ~ eps/step ≈ 2e-10
+#: relative, both far below what a covariance needs.
+INTERSECTION_DIFFERENCE_STEP = 1e-6
