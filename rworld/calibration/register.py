@@ -61,6 +61,11 @@ Array = NDArray[np.float64]
 
 METHODS = ("orthogonal", "unconstrained")
 
+#: A pair given to the registration: ``(nominal, measured)``, or with the measured
+#: feature's parameter covariance ``(nominal, measured, covariance)``; ``measured`` may
+#: be a :class:`~rworld.geometry.fitting.FitResult` (its covariance is then used).
+FeaturePair = tuple[Feature, Any] | tuple[Feature, Any, Any]
+
 #: Parametrisation of :attr:`Registration.covariance` for the orthogonal method.
 POSE_COVARIANCE_PARAMETERS = ("rot_x", "rot_y", "rot_z", "t_x", "t_y", "t_z")
 
@@ -94,12 +99,24 @@ class Registration:
     covariance : ndarray or None
         Orthogonal method: 6×6 covariance of the pose in the parametrisation
         ``POSE_COVARIANCE_PARAMETERS``: R ← exp([δθ]×) R (a small rotation vector δθ
-        in radians, expressed in the world frame) and t ← t + δt (metres), estimated
-        as σ̂² (JᵀJ)⁻¹ from all residual rows (direction rows are dimensionless, the
-        rest metres; one common σ̂² = SSR/(rows − 6)). Unconstrained: 12×12 covariance
-        of the entries of T[:3, :] row-major. None without redundancy.
+        in radians, expressed in the world frame) and t ← t + δt (metres).
+
+        When every measured feature carries its parameter covariance (a pair
+        ``(nominal, measured, covariance)`` or a ``FitResult`` as ``measured``), those
+        covariances (independent between features) are propagated to first order
+        through the solve as computed: C2 through the Kabsch rotation and the
+        least-squares translation (implicit differentiation of both), C1 through the
+        intersection points (central differences) and the point registration
+        (``covariance_source='features'``; checked against 500 Monte Carlo repeats
+        within 10 %). Otherwise it is estimated as σ̂² (JᵀJ)⁻¹ from all residual rows
+        (direction rows dimensionless, the rest metres, one common σ̂² = SSR/(rows −
+        6)): a rough figure only, off by up to a factor 2 per component
+        (``covariance_source='residuals'``). Unconstrained: 12×12 covariance of the
+        entries of T[:3, :] row-major, from its residuals. None without redundancy.
     method, oriented, n_pairs, n_points
         What was asked; ``n_points`` is the number of intersection points for C1.
+    covariance_source : {'features', 'residuals'} or None
+        Where ``covariance`` came from (None when there is none).
     """
 
     pose: Array
@@ -605,7 +622,7 @@ def _result(
     )
 
 
-def register_oriented(pairs: Sequence[tuple[Feature, Feature]]) -> Registration:
+def register_oriented(pairs: Sequence[FeaturePair]) -> Registration:
     """C2: ``T_world_object`` from oriented planes, lines and points (orthogonal method).
 
     Parameters
@@ -747,7 +764,7 @@ def register_points(nominal: Array, measured: Array) -> tuple[Array, Array]:
     return R, cm - R @ cn
 
 
-def register_unoriented(pairs: Sequence[tuple[Feature, Feature]]) -> Registration:
+def register_unoriented(pairs: Sequence[FeaturePair]) -> Registration:
     """C1: ``T_world_object`` without orientation, via intersection points (4.2).
 
     Raises
@@ -835,9 +852,7 @@ def _planes_from_lines(
     return out
 
 
-def register_unconstrained(
-    pairs: Sequence[tuple[Feature, Feature]], oriented: bool = True
-) -> Registration:
+def register_unconstrained(pairs: Sequence[FeaturePair], oriented: bool = True) -> Registration:
     """The linear least-squares T of 4.1.3.3, without the orthogonality constraint.
 
     Unknowns: the 12 entries of T[:3, :]. A plane pair gives the 4 equations
@@ -924,18 +939,22 @@ def register_unconstrained(
     )
 
 
-def pairs_from_dicts(pairs: Sequence[Mapping[str, Any]]) -> list[tuple[Feature, Feature]]:
+def pairs_from_dicts(pairs: Sequence[Mapping[str, Any]]) -> list[FeaturePair]:
     """(nominal, measured) features from the request body's ``pairs``.
 
     Each item is ``{"kind": "plane" | "line" | "point", "nominal": {...},
-    "measured": {...}}`` with canonical geometry (API.md).
+    "measured": {...}}`` with canonical geometry (API.md), and optionally the measured
+    feature's parameter covariance: ``"covariance"`` in the item, or in ``measured``
+    (so the body of ``POST /geometry/fit`` can be passed as ``measured`` unchanged).
+    A pair with a covariance comes back as ``(nominal, measured, covariance)``.
 
     Raises
     ------
     InvalidGeometryError
-        A missing field, an unsupported kind or invalid geometry (with the pair index).
+        A missing field, an unsupported kind, invalid geometry or covariance (with the
+        pair index).
     """
-    out = []
+    out: list[FeaturePair] = []
     for i, item in enumerate(pairs):
         if not isinstance(item, Mapping) or not {"kind", "nominal", "measured"} <= item.keys():
             raise InvalidGeometryError(f"pair {i} needs 'kind', 'nominal' and 'measured'")
@@ -949,12 +968,18 @@ def pairs_from_dicts(pairs: Sequence[Mapping[str, Any]]) -> list[tuple[Feature, 
             measured = feature_from_dict(kind, item["measured"])
         except InvalidGeometryError as exc:
             raise InvalidGeometryError(f"pair {i}: {exc.message}") from exc
-        out.append((nominal, measured))
+        cov = item.get("covariance")
+        if cov is None and isinstance(item["measured"], Mapping):
+            cov = item["measured"].get("covariance")
+        if cov is None:
+            out.append((nominal, measured))
+        else:
+            out.append((nominal, measured, _feature_covariance(cov, kind, i)))
     return out
 
 
 def register_features(
-    pairs: Sequence[tuple[Feature, Feature]],
+    pairs: Sequence[FeaturePair],
     oriented: bool = True,
     method: str = "orthogonal",
 ) -> Registration:
@@ -964,9 +989,15 @@ def register_features(
 
     Parameters
     ----------
-    pairs : sequence of (nominal, measured)
+    pairs : sequence of (nominal, measured) or (nominal, measured, covariance)
         :class:`Plane`, :class:`Line` or :class:`Point` pairs; nominal in the object
-        frame, measured in the world frame (metres).
+        frame, measured in the world frame (metres). ``measured`` may be the
+        :class:`~rworld.geometry.fitting.FitResult` of its fit. The optional
+        covariance is that of the measured feature's canonical parameters
+        (``fitting.COVARIANCE_PARAMETERS``: plane 4×4 (normal, offset), line 6×6
+        (point, direction), point 3×3), as ``FitResult.covariance`` holds it; when
+        every pair has one, the pose covariance is propagated from them (see
+        :attr:`Registration.covariance`), else estimated from the residuals.
     oriented : bool
         True for condition type C2 (signed normals/directions used), False for C1
         (intersection points).

@@ -205,3 +205,153 @@ def test_pose_covariance_is_of_the_right_size_monte_carlo() -> None:
     empirical = np.sqrt(np.diag(np.cov(np.array(estimates).T)))
     predicted = np.sqrt(np.diag(np.mean(covs, axis=0)))
     np.testing.assert_allclose(predicted, empirical, rtol=0.35)
+
+
+# --------------------------------------------------------------------------- propagation
+
+MIXED = [
+    Plane([0, 0, 1], -0.05),
+    Plane([1, 0, 0], -0.2),
+    Plane([0, -1, 0], 0.0),
+    Plane.from_point_normal([0, 0.1, 0.03], [-1, 1, 1]),
+    Line([0.1, 0, 0], [1, 0.2, 0]),
+    Line([0, 0.05, 0.05], [0.1, 1, 0.3]),
+    Point([0.1, 0.05, 0.02]),
+    Point([0.02, 0.08, 0.01]),
+    Plane([0, 0, -1], 0.0),
+]
+
+
+def _perturbed(f, rng, size=1e-3):
+    from rworld.calibration.register import _feature_from_parameters, _feature_parameters
+
+    y = _feature_parameters(f)
+    return _feature_from_parameters(f.kind, y + rng.normal(0, size, len(y)))
+
+
+def _pose_error(pose, R0, t0):
+    return np.concatenate([Rotation.from_matrix(pose[:3, :3] @ R0.T).as_rotvec(), pose[:3, 3] - t0])
+
+
+@pytest.mark.parametrize("oriented", [True, False])
+def test_propagated_covariance_is_the_first_order_sensitivity_of_the_solve(
+    oriented: bool,
+) -> None:
+    """L Σ Lᵀ with L the analytic pose Jacobian: checked column by column against central
+    differences of the whole registration (noisy, non-unit perturbations included)."""
+    from rworld.calibration.register import _feature_parameters, _offsets
+
+    rng = np.random.default_rng(3)
+    T = _pose(2)
+    pairs = [(f, _perturbed(f.transformed(T), rng)) for f in MIXED]
+    reg = register_features(pairs, oriented=oriented)
+    R0, t0 = reg.pose[:3, :3], reg.pose[:3, 3]
+    offsets, m = _offsets(pairs)
+    L = np.zeros((6, m))
+    h = 1e-6
+    for i, (nominal, f) in enumerate(pairs):
+        y = _feature_parameters(f)
+        for k in range(len(y)):
+            out = []
+            for sign in (1.0, -1.0):
+                yk = y.copy()
+                yk[k] += sign * h
+                trial = list(pairs)
+                trial[i] = (nominal, type(f)(*_split(f.kind, yk)))
+                out.append(_pose_error(register_features(trial, oriented=oriented).pose, R0, t0))
+            L[:, offsets[i] + k] = (out[0] - out[1]) / (2 * h)
+    # each feature with a covariance of its own: the propagated pose covariance is L Σ Lᵀ
+    covs = []
+    for _, f in pairs:
+        n = len(_feature_parameters(f))
+        B = rng.normal(size=(n, n)) * 1e-5
+        covs.append(B @ B.T)
+    with_cov = [(n, f, C) for (n, f), C in zip(pairs, covs, strict=True)]
+    got = register_features(with_cov, oriented=oriented)
+    assert got.covariance_source == "features"
+    np.testing.assert_allclose(got.pose, reg.pose, atol=0)
+    from scipy.linalg import block_diag
+
+    expected = L @ block_diag(*covs) @ L.T
+    np.testing.assert_allclose(
+        got.covariance, expected, rtol=1e-6, atol=1e-8 * np.abs(expected).max()
+    )
+
+
+def _split(kind, y):
+    if kind == "plane":
+        return y[:3], y[3]
+    return (y[:3], y[3:]) if kind == "line" else (y,)
+
+
+def test_covariance_sources_and_api() -> None:
+    from rworld.calibration.register import pairs_from_dicts
+    from rworld.geometry.fitting import fit_plane
+
+    rng = np.random.default_rng(5)
+    fits = []
+    for f in BOX[:3]:
+        m = f.transformed(T_TRUE)
+        u = np.cross(m.normal, [0.3, 0.5, 0.7])
+        u /= np.linalg.norm(u)
+        v = np.cross(m.normal, u)
+        s, t = rng.uniform(-0.1, 0.1, (2, 20))
+        P = m.point + np.outer(s, u) + np.outer(t, v) + rng.normal(0, 1e-5, (20, 3))
+        fits.append((f, fit_plane(P, outside_point=m.point + m.normal)))
+    from_fits = register_features(fits)
+    assert from_fits.covariance_source == "features"
+    assert from_fits.to_dict()["covariance_source"] == "features"
+    explicit = register_features([(n, r.feature, r.covariance) for n, r in fits])
+    np.testing.assert_array_equal(explicit.covariance, from_fits.covariance)
+    plain = register_features([(n, r.feature) for n, r in fits])
+    assert plain.covariance_source == "residuals"
+    np.testing.assert_array_equal(plain.pose, from_fits.pose)
+    # one pair without a covariance: the residual-based estimate for all
+    mixed = register_features([fits[0], fits[1], (fits[2][0], fits[2][1].feature)])
+    assert mixed.covariance_source == "residuals"
+    # through JSON: the fit body as 'measured', or a covariance beside it
+    body = [{"kind": "plane", "nominal": n.to_dict(), "measured": r.to_dict()} for n, r in fits]
+    np.testing.assert_allclose(
+        register_features(pairs_from_dicts(body)).covariance, from_fits.covariance, rtol=1e-12
+    )
+    body2 = [
+        {
+            "kind": "plane",
+            "nominal": n.to_dict(),
+            "measured": r.feature.to_dict(),
+            "covariance": r.covariance.tolist(),
+        }
+        for n, r in fits
+    ]
+    assert register_features(pairs_from_dicts(body2)).covariance_source == "features"
+    with pytest.raises(InvalidGeometryError, match="pair 1: the covariance of a plane is 4×4"):
+        register_features([fits[0], (fits[1][0], fits[1][1].feature, np.eye(3))])
+    with pytest.raises(InvalidGeometryError, match="symmetric"):
+        register_features([fits[0], (fits[1][0], fits[1][1].feature, np.triu(np.ones((4, 4))))])
+    with pytest.raises(InvalidGeometryError, match="pair 0 must be"):
+        register_features([(fits[0][0],)])
+
+
+def test_propagated_covariance_monte_carlo_planes() -> None:
+    """Six planes whose coefficients carry a known covariance (1e-5 on each, the normal's
+    radial part removed by normalisation): the propagated covariance matches the scatter
+    of 400 repeats within 10 % (the residual-based one only within about a third)."""
+    rng = np.random.default_rng(0)
+    T = np.eye(4)
+    T[:3, :3] = Rotation.random(random_state=1).as_matrix()
+    T[:3, 3] = [0.3, -0.2, 0.5]
+    planes = [Plane(rng.normal(size=3), rng.normal() * 0.1) for _ in range(6)]
+    C = np.eye(4) * 1e-10
+    estimates, covs = [], []
+    for _ in range(400):
+        pairs = []
+        for f in planes:
+            m = f.transformed(T)
+            noisy = Plane(m.normal + rng.normal(0, 1e-5, 3), m.offset + rng.normal(0, 1e-5))
+            pairs.append((f, noisy, C))
+        reg = register_features(pairs)
+        estimates.append(_pose_error(reg.pose, T[:3, :3], T[:3, 3]))
+        covs.append(reg.covariance)
+    empirical = np.sqrt(np.diag(np.cov(np.array(estimates).T)))
+    predicted = np.sqrt(np.diag(np.mean(covs, axis=0)))
+    np.testing.assert_allclose(predicted, empirical, rtol=0.10)
