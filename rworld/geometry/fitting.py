@@ -39,6 +39,7 @@ more points spread around and along a cylinder.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any
@@ -226,12 +227,17 @@ def _sumsq(r: Array) -> float:
     return float(np.einsum("i,i->", r, r))
 
 
-def _points(points: ArrayLike | Sequence[ArrayLike], kind: str) -> Array:
+def _points(points: ArrayLike | Sequence[ArrayLike], kind: str, check_finite: bool = True) -> Array:
+    """Points (N, 3) as floats, at least ``MIN_POINTS[kind]`` of them.
+
+    ``check_finite=False`` skips the pass over an ndarray's values for a caller that
+    checks the finiteness of its own sums instead (NaN and inf propagate into them).
+    """
     if isinstance(points, np.ndarray):
         P = np.asarray(points, dtype=float)
         if P.ndim != 2 or P.shape[1] != 3:
             raise InvalidGeometryError(f"points must have shape (N, 3), got {P.shape}")
-        if not np.all(np.isfinite(P)):
+        if check_finite and not np.all(np.isfinite(P)):
             raise InvalidGeometryError("points contain NaN or infinite values; give finite numbers")
     else:
         P = stack_points(list(points))  # type: ignore[arg-type]
@@ -653,37 +659,16 @@ def _sphere_apply(state: tuple[Array, float], step: Array) -> tuple[Array, float
     return state[0] + step[:3], state[1] + float(step[3])
 
 
-def _algebraic_sphere(Q: Array, scatter: Array | None = None) -> tuple[Array, float]:
-    """Linear (Kåsa) start: |q|² = 2 q·c + k, r² = k + |c|²; biased on caps.
+def _sphere_step(M: list[list[float]]) -> list[float] | None:
+    """Solve the sphere's 4×4 normal equations by eliminating the radius, in floats.
 
-    Solved from its 4×4 normal equations: the data are centred (Σq = 0, so the
-    system is block diagonal up to round-off and well conditioned), and this is only
-    the start of the geometric iteration. ``scatter`` = QᵀQ when already known.
+    ``M`` is the 5×5 Gram matrix of the rows (e (3), 1, r) as nested lists: its
+    leading 4×4 block H = [[A, s], [sᵀ, N]] and last column g (the right-hand side).
+    The Schur complement B = A − s sᵀ/N (3×3, symmetric positive definite) is solved
+    by its adjugate, then the radius step follows. Cheaper than a LAPACK call through
+    numpy at this size; None when B is not positive definite (the caller falls back).
     """
-    N = len(Q)
-    b = np.einsum("ij,ij->i", Q, Q)
-    A = np.zeros((4, 4))
-    A[:3, :3] = 4.0 * (Q.T @ Q if scatter is None else scatter)
-    A[3, 3] = N
-    rhs = np.append(2.0 * _t_times(Q, b), b.sum())
-    fast = _sphere_step(A, rhs)
-    x = np.array(fast) if fast is not None else np.linalg.solve(A, rhs)
-    r2 = x[3] + x[:3] @ x[:3]
-    center = x[:3]
-    radius = float(np.sqrt(r2)) if r2 > 0 else float(np.mean(np.linalg.norm(Q - center, axis=1)))
-    return center, radius
-
-
-def _sphere_step(H: Array, g: Array) -> list[float] | None:
-    """Solve the sphere's 4×4 normal equations by eliminating the radius.
-
-    H = [[A, s], [sᵀ, N]]: the Schur complement A − s sᵀ/N (3×3, symmetric positive
-    definite) is solved by its adjugate in plain floats, then the radius step
-    follows. Cheaper than a LAPACK call through numpy at this size; None when the
-    complement is not positive definite (the caller falls back).
-    """
-    (a00, a01, a02, s0), (_, a11, a12, s1), (_, _, a22, s2), (_, _, _, n) = H.tolist()
-    g0, g1, g2, g3 = g.tolist()
+    (a00, a01, a02, s0, g0), (_, a11, a12, s1, g1), (_, _, a22, s2, g2), (_, _, _, n, g3) = M[:4]
     b00, b01, b02 = a00 - s0 * s0 / n, a01 - s0 * s1 / n, a02 - s0 * s2 / n
     b11, b12, b22 = a11 - s1 * s1 / n, a12 - s1 * s2 / n, a22 - s2 * s2 / n
     h0, h1, h2 = g0 - s0 * g3 / n, g1 - s1 * g3 / n, g2 - s2 * g3 / n
@@ -702,75 +687,115 @@ def _sphere_step(H: Array, g: Array) -> list[float] | None:
     return [x0, x1, x2, (g3 - s0 * x0 - s1 * x1 - s2 * x2) / n]
 
 
-def _gram_columns(A: Array) -> Array:
-    """A Aᵀ (k, k) for wide A (k, N), accumulated by blocks of columns (see ``_BLOCK``)."""
-    if A.shape[1] <= _BLOCK:
-        return A @ A.T
-    out = np.zeros((len(A), len(A)))
-    for i in range(0, A.shape[1], _BLOCK):
-        blk = A[:, i : i + _BLOCK]
-        out += blk @ blk.T
+def _sphere_inverse(H: list[list[float]]) -> tuple[Array, float] | None:
+    """H⁻¹ of the sphere's 4×4 normal matrix by the same radius elimination, in floats.
+
+    [[A, s], [sᵀ, N]]⁻¹ = [[B⁻¹, −B⁻¹s/N], [−sᵀB⁻¹/N, 1/N + sᵀB⁻¹s/N²]] with B the
+    Schur complement. Returns (H⁻¹, its trace); None when B is not positive definite.
+    """
+    (a00, a01, a02, s0), (_, a11, a12, s1), (_, _, a22, s2), (_, _, _, n) = (
+        row[:4] for row in H[:4]
+    )
+    b00, b01, b02 = a00 - s0 * s0 / n, a01 - s0 * s1 / n, a02 - s0 * s2 / n
+    b11, b12, b22 = a11 - s1 * s1 / n, a12 - s1 * s2 / n, a22 - s2 * s2 / n
+    c00 = b11 * b22 - b12 * b12
+    c01 = b02 * b12 - b01 * b22
+    c02 = b01 * b12 - b02 * b11
+    c11 = b00 * b22 - b02 * b02
+    c12 = b01 * b02 - b00 * b12
+    c22 = b00 * b11 - b01 * b01
+    det = b00 * c00 + b01 * c01 + b02 * c02
+    if not (b00 > 0.0 and c22 > 0.0 and det > 0.0):
+        return None
+    i00, i01, i02, i11, i12, i22 = (x / det for x in (c00, c01, c02, c11, c12, c22))
+    v0 = -(i00 * s0 + i01 * s1 + i02 * s2) / n
+    v1 = -(i01 * s0 + i11 * s1 + i12 * s2) / n
+    v2 = -(i02 * s0 + i12 * s1 + i22 * s2) / n
+    w = 1.0 / n - (s0 * v0 + s1 * v1 + s2 * v2) / n
+    inverse = np.array(
+        [[i00, i01, i02, v0], [i01, i11, i12, v1], [i02, i12, i22, v2], [v0, v1, v2, w]]
+    )
+    return inverse, i00 + i11 + i22 + w
+
+
+#: Columns per block for the sphere's (4, N) × (N, 5) sums. Measured at 10⁵ points:
+#: 165 µs in blocks of 2¹³ columns (each fits in L2 and runs on one thread) against
+#: 540 µs in blocks of 2¹⁶; and ``E @ E.T`` of one array with itself goes to a syrk
+#: that took 8 µs at 10³ points, where ``E[:4] @ E.T`` (a gemm) takes 1.8 µs.
+_WIDE_BLOCK = 1 << 13
+
+
+def _row_sums(E: Array) -> Array:
+    """E[:4] @ Eᵀ (4, 5) for wide E (5, N): the sums of products of its first 4 rows
+    with all 5, accumulated by blocks of columns (see ``_WIDE_BLOCK``)."""
+    if E.shape[1] <= _WIDE_BLOCK:
+        return E[:4] @ E.T
+    out = np.zeros((4, len(E)))
+    for i in range(0, E.shape[1], _WIDE_BLOCK):
+        blk = E[:, i : i + _WIDE_BLOCK]
+        out += blk[:4] @ blk.T
     return out
 
 
-def _columns_times(A: Array, y: Array) -> Array:
-    """A y (k,) for wide A (k, N) and y (N,), by blocks of columns."""
-    if A.shape[1] <= _BLOCK:
-        return A @ y
-    out = np.zeros(len(A))
-    for i in range(0, A.shape[1], _BLOCK):
-        out += A[:, i : i + _BLOCK] @ y[i : i + _BLOCK]
-    return out
+def _sumsq_small(r: Array) -> float:
+    """Σ rᵢ²: a BLAS dot for a short array (0.7 µs at 10³), ``_sumsq`` beyond."""
+    return float(r @ r) if len(r) <= _WIDE_BLOCK else _sumsq(r)
 
 
 def _sphere_gauss_newton(
-    Q: Array, center: Array, radius: float, scale: float
-) -> tuple[tuple[Array, float], Array, Array, int] | None:
-    """Plain Gauss–Newton for the sphere with JᵀJ and Jᵀr formed from sums.
+    X: Array, center: list[float], radius: float, scale: float
+) -> tuple[tuple[Array, float], Array, list[list[float]], int] | None:
+    """Plain Gauss–Newton for the sphere, one pass over the points per iteration.
 
-    J = [−e, −1] with e the unit vectors from the centre (never materialised as J).
-    The points are held as three contiguous coordinate rows (3, N), so every
-    elementwise operation runs over N values, not over rows of 3 (several times
-    faster at 10³ points). Stops when the step is below ``FIT_STEP`` (relative to
-    ``scale``) or the next step, predicted from the last two (``size² / previous``,
-    which bounds both the quadratic and the fast linear convergence of GN on small
-    residuals), is. Returns None when a step fails to lower the cost (the caller
-    then runs the damped solver), else ((centre, radius), r, JᵀJ, iterations).
+    ``X`` (3, N) holds the centred coordinates as contiguous rows, so every
+    elementwise operation runs over N values, not over rows of 3. Each pass fills a
+    (5, N) buffer with the unit vectors e from the centre, a row of ones and the
+    residuals r = |q − c| − r, and one product of its first four rows with all five
+    gives JᵀJ (J = [−e, −1], never materialised) and −Jᵀr at once; the 4×4 step is
+    then solved in plain floats (:func:`_sphere_step`). Stops when the step is below ``FIT_STEP``
+    (relative to ``scale``) or, once it is below ``FIT_PREDICTED_STEP``, when the next
+    step predicted from the last two (``size² / previous``, which bounds both the
+    quadratic and the fast linear convergence of GN on small residuals) is. The
+    residuals at the final centre and radius are then those of the last pass moved by
+    that last step to first order (r − e·δc − δr, one product; the second-order term
+    |δc|²/(2ρ) is below 1e-22 of the scale, far under round-off), and JᵀJ is that of
+    the last pass (it moves by a relative 1e-11 at most, nothing to a covariance).
+    Returns None when a step fails to lower the cost (the caller then runs the damped
+    solver), else ((centre, radius), r, JᵀJ as nested lists, iterations).
     """
-    X = np.ascontiguousarray(Q.T)
     N = X.shape[1]
-    ones = np.ones(N)
+    E = np.empty((5, N))
+    E[3] = 1.0
+    D, r = E[:3], E[4]
+    dist = np.empty(N)
+    cx, cy, cz = center
     prev_cost = np.inf
     prev_size = np.inf
-    done = False
-    H = np.empty((4, 4))
-    H[3, 3] = N
-    g = np.empty(4)
     for iteration in range(1, tolerance.FIT_MAX_ITERATIONS + 1):
-        D = X - center[:, None]
-        dist = np.sqrt(np.einsum("ij,ij->j", D, D))
-        r = dist - radius
-        cost = _sumsq(r)
+        np.subtract(X, np.array([[cx], [cy], [cz]]), out=D)
+        np.einsum("ij,ij->j", D, D, out=dist)
+        np.sqrt(dist, out=dist)
+        np.subtract(dist, radius, out=r)
+        np.divide(D, dist, out=D)  # the unit vectors e
+        M = _row_sums(E).tolist()
+        cost = _sumsq_small(r)
         if cost > prev_cost * (1.0 + tolerance.FIT_COST_ROUNDOFF):
             return None
-        D /= dist  # the unit vectors e, in place
-        H[:3, :3] = _gram_columns(D)
-        H[:3, 3] = H[3, :3] = _columns_times(D, ones)
-        if done:
-            return (center, radius), r, H.copy(), iteration - 1
-        g[:3] = _columns_times(D, r)  # g = −Jᵀr
-        g[3] = r.sum()
-        step = _sphere_step(H, g)
+        step = _sphere_step(M)
         if step is None:
             return None
-        size = max(abs(x) for x in step) / scale
-        center = center + np.array(step[:3])
-        radius = radius + step[3]
-        done = size < tolerance.FIT_STEP or (
+        d0, d1, d2, d3 = step
+        size = max(abs(d0), abs(d1), abs(d2), abs(d3)) / scale
+        cx, cy, cz, radius = cx + d0, cy + d1, cz + d2, radius + d3
+        if size < tolerance.FIT_STEP or (
             iteration >= 2
             and size < tolerance.FIT_PREDICTED_STEP
             and size * size / prev_size < tolerance.FIT_STEP
-        )
+        ):
+            # the step δ = (δc, δr) solves JᵀJ δ = −Jᵀr; the residuals move by J δ
+            residuals = r - np.array([d0, d1, d2]) @ D
+            residuals -= d3
+            return (np.array([cx, cy, cz]), radius), residuals, M, iteration
         prev_cost, prev_size = cost, size
     raise NotConvergedError(
         f"sphere fit did not converge in {tolerance.FIT_MAX_ITERATIONS} iterations; check the "
@@ -782,6 +807,13 @@ def fit_sphere(
     points: ArrayLike, *, probe_radius: float = 0.0, material: str = "outside"
 ) -> FitResult:
     """Orthogonal least-squares sphere (Gauss–Newton/LM on |p − c| − r from a Kåsa start).
+
+    One pass builds the centred coordinates (3, N) with a row of ones and |q|²; the
+    products of its rows hold the scatter (degeneracy checks, scale), and the Kåsa start's
+    normal equations (|q|² = 2 q·c + k, r² = k + |c|², exact even for the round-off
+    of the centring); then :func:`_sphere_gauss_newton` (the damped solver as a
+    fallback). The checks and the covariance are decided on 3×3 and 4×4 sums in
+    plain floats where that is certain, with LAPACK only near the limits.
 
     Parameters
     ----------
@@ -795,26 +827,92 @@ def fit_sphere(
     ------
     UnderdeterminedError, DegenerateGeometryError, NotConvergedError, InvalidGeometryError
     """
-    P = _points(points, "sphere")
+    P = _points(points, "sphere", check_finite=False)
     rp = _check_probe(probe_radius, material)
-    c = _centre(P, "sphere")
-    _check_not_collinear(c, "sphere")
-    _check_not_coplanar(c, "sphere")
-    scatter = (c.eigenvectors * c.eigenvalues) @ c.eigenvectors.T
-    center0, radius0 = _algebraic_sphere(c.centred, scatter)
-    weights = np.full(4, 1.0 / c.scale)
-    fast = _sphere_gauss_newton(c.centred, center0, radius0, c.scale)
+    N = len(P)
+    B = np.empty((5, N))
+    X = B[:3]
+    X[...] = P.T
+    with np.errstate(invalid="ignore", over="ignore"):  # non-finite input: checked below
+        centroid = np.add.reduce(X, axis=1) / N  # pairwise summation along each row
+        X -= centroid[:, None]
+        B[3] = 1.0
+        np.einsum("ij,ij->j", X, X, out=B[4])
+        M = _row_sums(B).tolist()
+    if not math.isfinite(sum(map(sum, M))):  # NaN and inf in the points propagate here
+        _points(points, "sphere")  # NaN or infinite input: say so
+        raise InvalidGeometryError("point coordinates are too large to fit (overflow)")
+    sq = (M[0][3], M[1][3], M[2][3])  # Σq: the round-off of the centring
+    S = [[M[i][j] - sq[i] * sq[j] / N for j in range(3)] for i in range(3)]
+    trace = S[0][0] + S[1][1] + S[2][2]
+    scale = math.sqrt(max(trace, 0.0) / N)
+    cx, cy, cz = centroid.tolist()
+    if scale <= tolerance.COINCIDENT_SPREAD * max(1.0, math.sqrt(cx * cx + cy * cy + cz * cz)):
+        raise DegenerateGeometryError(
+            f"all {N} points coincide (spread {scale:.3g} m); a sphere needs points "
+            "spread over the feature: probe at distinct places"
+        )
+    det = (
+        S[0][0] * (S[1][1] * S[2][2] - S[1][2] * S[1][2])
+        - S[0][1] * (S[0][1] * S[2][2] - S[1][2] * S[0][2])
+        + S[0][2] * (S[0][1] * S[1][2] - S[1][1] * S[0][2])
+    )
+    # λ0/λ2 >= det/tr³: above FIT_CERTAIN_SPREAD the points are certainly neither
+    # collinear nor coplanar; nearer the limit the eigenvalues decide, as for every fit.
+    if not det > tolerance.FIT_CERTAIN_SPREAD * trace**3:
+        lam, V = np.linalg.eigh(np.array(S))
+        c = _Centred(centroid, None, np.clip(lam, 0.0, None), V, scale, N)
+        _check_not_collinear(c, "sphere")
+        _check_not_coplanar(c, "sphere")
+    # Kåsa: rows [2q, 1] · (c, k) = |q|², normal equations from the same sums.
+    kasa = [[4.0 * M[i][j] for j in range(3)] + [2.0 * sq[i], 2.0 * M[i][4]] for i in range(3)]
+    kasa.append([2.0 * sq[0], 2.0 * sq[1], 2.0 * sq[2], float(N), M[3][4]])
+    x = _sphere_step(kasa)
+    if x is None:
+        A = np.array(kasa)
+        x = [float(v) for v in np.linalg.solve(A[:, :4], A[:, 4])]
+    center0 = x[:3]
+    r2 = x[3] + x[0] * x[0] + x[1] * x[1] + x[2] * x[2]
+    Q = X.T
+    if r2 > 0:
+        radius0 = math.sqrt(r2)
+    else:
+        radius0 = float(np.mean(np.linalg.norm(Q - np.array(center0), axis=1)))
+    fast = _sphere_gauss_newton(X, center0, radius0, scale)
+    weights = np.full(4, 1.0 / scale)
     if fast is not None:
-        (center, radius), r, H, it = fast
+        (center, radius), r, Hl, it = fast
+        inverse = _sphere_inverse(Hl)
+        H = np.array([row[:4] for row in Hl])
     else:
         (center, radius), r, J, it = _gauss_newton(
-            _sphere_fun(c.centred), _sphere_apply, (center0, radius0), weights, "sphere"
+            _sphere_fun(Q), _sphere_apply, (np.array(center0), radius0), weights, "sphere"
         )
         H = _gram(J)
-    _check_determined(H, weights, "sphere")
-    cov = _covariance(H, _sumsq(r), len(P) - 4, np.eye(4), weights)
+        inverse = None
+    # cond(H) <= tr(H)·tr(H⁻¹): when that bound is far inside the limit the normal
+    # matrix is certainly regular; otherwise its eigenvalues decide.
+    if inverse is None or not (
+        (Hl[0][0] + Hl[1][1] + Hl[2][2] + Hl[3][3]) * inverse[1] < tolerance.FIT_CERTAIN_CONDITION
+    ):
+        _check_determined(H, weights, "sphere")
+    cost = _sumsq_small(r)
+    if inverse is not None and N > 4:
+        cov: Array | None = (cost / (N - 4)) * inverse[0]
+    else:
+        cov = _covariance(H, cost, N - 4, np.eye(4), weights)
     surface = _compensated_radius(radius, rp, material, "sphere")
-    return _result("sphere", Sphere(c.centroid + center, surface), r, cov, it)
+    return FitResult(
+        kind="sphere",
+        feature=Sphere(centroid + center, surface),
+        residuals=r,
+        rms=math.sqrt(cost / N),
+        max_abs_residual=float(np.abs(r).max()),
+        n_points=N,
+        covariance=cov,
+        covariance_parameters=COVARIANCE_PARAMETERS["sphere"],
+        iterations=it,
+    )
 
 
 # --------------------------------------------------------------------------- circle

@@ -207,3 +207,13 @@ COVARIANCE_SYMMETRY = 1e-9
 #: measured features' parameters: truncation ~ step² ≈ 1e-14, round-off ~ eps/step ≈ 2e-10
 #: relative, both far below what a covariance needs.
 INTERSECTION_DIFFERENCE_STEP = 1e-6
+
+#: A fit's degeneracy is certain to be absent, without an eigen-decomposition, when a
+#: cheap bound clears the limit by a factor 1e3: λ0/λ2 >= det(S)/tr(S)³ above this
+#: (the FIT_DEGENERATE_RATIO² limit is 1e-14; the determinant's own round-off,
+#: ~1e-15·tr³, stays far below it) ...
+FIT_CERTAIN_SPREAD = 1e-11
+
+#: ... or cond(H) <= tr(H)·tr(H⁻¹) below this (the limit is 1/FIT_DEGENERATE_RATIO² =
+#: 1e14). Between a bound and its limit the eigenvalues decide, exactly as before.
+FIT_CERTAIN_CONDITION = 1e11

@@ -152,6 +152,53 @@ def test_sphere_coplanar_points_are_degenerate() -> None:
         fit_sphere(_sphere_cap(3, 90, [0, 0, 0], 1))
 
 
+def test_sphere_fast_path_refusals() -> None:
+    """The one-pass sphere checks NaN, inf, overflow, coincident and collinear points."""
+    P = _sphere_cap(50, 40, [0, 0, 0], 0.02)
+    for bad in (np.nan, np.inf, -np.inf):
+        Q = P.copy()
+        Q[7, 1] = bad
+        with pytest.raises(InvalidGeometryError, match="NaN or infinite"):
+            fit_sphere(Q)
+    with pytest.raises(InvalidGeometryError, match="too large"):
+        fit_sphere(P * 1e160)
+    with pytest.raises(DegenerateGeometryError, match="coincide"):
+        fit_sphere(np.tile([1.0, 2.0, 3.0], (6, 1)))
+    with pytest.raises(DegenerateGeometryError, match="collinear"):
+        fit_sphere(np.outer(np.linspace(0, 1, 8), [1.0, 2.0, 3.0]))
+
+
+def test_sphere_fast_path_agrees_with_the_damped_solver(monkeypatch) -> None:
+    """Residuals (moved by the last step to first order) equal the true distances, the
+    float 4×4 inverse gives the generic covariance, the damped fallback (forced)
+    lands on the same sphere, and so do the eigenvalue checks (forced)."""
+    import rworld.geometry.fitting as fitting
+
+    rng = np.random.default_rng(RNG_SEED)
+    P = _sphere_cap(400, 30, [0.3, -0.2, 0.5], 0.025)
+    P += rng.normal(0, 1e-5, P.shape)
+    fast = fit_sphere(P)
+    np.testing.assert_allclose(fast.residuals, fast.feature.signed_distance(P), rtol=0, atol=1e-15)
+    monkeypatch.setattr(fitting, "_sphere_gauss_newton", lambda *args: None)
+    slow = fit_sphere(P)
+    monkeypatch.undo()
+    np.testing.assert_allclose(slow.feature.center, fast.feature.center, rtol=0, atol=1e-13)
+    assert slow.feature.radius == pytest.approx(fast.feature.radius, abs=1e-13)
+    np.testing.assert_allclose(slow.covariance, fast.covariance, rtol=1e-6)
+    assert fast.rms == pytest.approx(slow.rms, rel=1e-12)
+    assert fast.max_abs_residual == pytest.approx(np.max(np.abs(slow.residuals)), rel=1e-9)
+    # the eigenvalue routes (taken near the limits) decide the same on this cap
+    from rworld.geometry import tolerance
+
+    monkeypatch.setattr(tolerance, "FIT_CERTAIN_SPREAD", np.inf)
+    monkeypatch.setattr(tolerance, "FIT_CERTAIN_CONDITION", 0.0)
+    checked = fit_sphere(P)
+    np.testing.assert_array_equal(checked.feature.center, fast.feature.center)
+    with pytest.raises(DegenerateGeometryError, match="coplanar"):
+        a = np.linspace(0, 2 * np.pi, 10, endpoint=False)
+        fit_sphere(np.column_stack([np.cos(a), np.sin(a), np.zeros(10)]))
+
+
 def test_circle_on_a_60_degree_arc_far_away() -> None:
     n = np.array([0.3, -0.4, 0.5])
     n /= np.linalg.norm(n)
