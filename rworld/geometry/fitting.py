@@ -162,15 +162,21 @@ class FitResult:
 def perpendicular_basis(n: ArrayLike) -> tuple[Array, Array]:
     """Two unit vectors (u, v) with (u, v, n) a right-handed orthonormal basis.
 
-    Deterministic: u is built from the coordinate axis least aligned with ``n``.
+    Deterministic: u = n × e / |n × e| with e the coordinate axis least aligned with
+    ``n`` (the first on ties), v = n × u. In plain floats: the fits call this at every
+    Gauss–Newton step, where ``np.cross`` cost ~10 µs a call.
     """
-    n = np.asarray(n, dtype=float)
-    e = np.zeros(3)
-    e[int(np.argmin(np.abs(n)))] = 1.0
-    u = np.cross(n, e)
-    u /= np.linalg.norm(u)
-    v = np.cross(n, u)
-    return u, v
+    x, y, z = np.asarray(n, dtype=float).reshape(3).tolist()
+    ax, ay, az = abs(x), abs(y), abs(z)
+    if ax <= ay and ax <= az:  # n × e_x
+        u0, u1, u2 = 0.0, z, -y
+    elif ay <= az:  # n × e_y
+        u0, u1, u2 = -z, 0.0, x
+    else:  # n × e_z
+        u0, u1, u2 = y, -x, 0.0
+    norm = math.sqrt(u0 * u0 + u1 * u1 + u2 * u2)
+    u0, u1, u2 = u0 / norm, u1 / norm, u2 / norm
+    return np.array([u0, u1, u2]), np.array([y * u2 - z * u1, z * u0 - x * u2, x * u1 - y * u0])
 
 
 #: Rows per block for products of tall (N, k) arrays. Large single BLAS calls on
