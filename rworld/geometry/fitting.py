@@ -991,6 +991,96 @@ def _circle_apply(state: tuple[Array, Array, float], step: Array) -> tuple[Array
     return center + step[:3], n2 / np.linalg.norm(n2), radius + float(step[5])
 
 
+def _circle_gauss_newton(
+    X: Array, center: Array, n: Array, radius: float, weights: Array
+) -> tuple[tuple[Array, Array, float], Array, Array, tuple[Array, Array], int] | None:
+    """Plain Gauss–Newton for the circle, one pass over the points per iteration.
+
+    The same residuals, Jacobian, parametrisation and stopping rules as
+    :func:`_gauss_newton` with :func:`_circle_fun` (which stays the damped fallback),
+    but laid out for few numpy calls: ``X`` (3, N) holds the centred coordinates as
+    contiguous rows, and each pass fills a (7, 2N) buffer whose columns are the 2N
+    residual rows (N heights above the plane, N in-plane distances ρ − r) and whose
+    rows are the 6 Jacobian entries and the residual, so one product gives JᵀJ and
+    Jᵀr. As for the sphere, the final residuals are those of the last pass moved by
+    the last step to first order, and JᵀJ is that of the last pass, returned with the
+    basis (u, v) its tilt columns refer to. None when a step does not lower the cost.
+    """
+    N = X.shape[1]
+    F = np.empty((7, 2 * N))
+    F[5, :N] = 0.0
+    F[5, N:] = -1.0
+    H_part, R_part = F[:, :N], F[:, N:]
+    D = np.empty((3, N))
+    W = np.empty((3, N))
+    rho = np.empty(N)
+    t = np.empty(N)
+    s = 1.0 / weights  # columns in relative units
+    ss = np.outer(s, s)
+    cost_prev = np.inf
+    prev_size = 1.0  # as _gauss_newton: the first prediction assumes quadratic convergence
+    for iteration in range(1, tolerance.FIT_MAX_ITERATIONS + 1):
+        u, v = perpendicular_basis(n)
+        np.subtract(X, center[:, None], out=D)
+        np.matmul(np.array([n, u, v]), D, out=W)  # h, D·u, D·v
+        H_part[6] = W[0]  # h
+        H_part[3:5] = W[1:3]  # d h / d tilt
+        H_part[:3] = -n[:, None]
+        np.multiply(n[:, None], H_part[6], out=W)
+        np.subtract(D, W, out=W)  # in-plane part of q − c
+        np.einsum("ij,ij->j", W, W, out=rho)
+        np.sqrt(rho, out=rho)
+        np.divide(W, rho, out=R_part[:3])
+        np.negative(R_part[:3], out=R_part[:3])  # d ρ / d c = −e
+        np.divide(H_part[6], rho, out=t)
+        np.negative(t, out=t)
+        np.multiply(H_part[3:5], t, out=R_part[3:5])  # d ρ / d tilt = −h (q − c)·u / ρ
+        np.subtract(rho, radius, out=R_part[6])
+        r = F[6]
+        cost = float(r @ r) if 2 * N <= _WIDE_BLOCK else _sumsq(r)
+        if cost > cost_prev * (1.0 + tolerance.FIT_COST_ROUNDOFF):
+            return None
+        G = F[:6] @ F.T if 2 * N <= _WIDE_BLOCK else _rows_of(F)
+        H = G[:, :6]
+        try:
+            z = np.linalg.solve(H * ss, -(G[:, 6] * s))
+        except np.linalg.LinAlgError:
+            return None
+        step = z * s
+        if not np.all(np.isfinite(step)):
+            return None
+        size = float(np.max(np.abs(z)))
+        decrease = cost_prev - cost
+        center = center + step[:3]
+        n2 = n + step[3] * u + step[4] * v
+        n = n2 / math.sqrt(float(n2 @ n2))
+        radius = radius + float(step[5])
+        if (
+            size < tolerance.FIT_STEP
+            or (size < tolerance.FIT_STAGNATION_STEP and decrease <= 1e-12 * cost)
+            or (
+                size < tolerance.FIT_PREDICTED_STEP and size * size / prev_size < tolerance.FIT_STEP
+            )
+        ):
+            # the residuals move by J·step (second order: below 1e-22 of the scale)
+            r_new = r + step @ F[:6]
+            return (center, n, radius), r_new, H.copy(), (u, v), iteration
+        cost_prev, prev_size = cost, size
+    raise NotConvergedError(
+        f"circle fit did not converge in {tolerance.FIT_MAX_ITERATIONS} iterations; "
+        "check the points belong to one circle and are not far off it"
+    )
+
+
+def _rows_of(F: Array) -> Array:
+    """F[:6] @ Fᵀ (6, 7) for wide F (7, M), by blocks of columns (see ``_WIDE_BLOCK``)."""
+    out = np.zeros((6, len(F)))
+    for i in range(0, F.shape[1], _WIDE_BLOCK):
+        blk = F[:, i : i + _WIDE_BLOCK]
+        out += blk[:6] @ blk.T
+    return out
+
+
 def fit_circle(
     points: ArrayLike, *, probe_radius: float = 0.0, material: str = "outside"
 ) -> FitResult:
@@ -1034,14 +1124,18 @@ def fit_circle(
     a, b, radius0 = _kasa_2d(L[:, 0], L[:, 1])
     start = (a * u0 + b * v0, n0, radius0)
     weights = np.array([1.0 / c.scale] * 3 + [1.0, 1.0, 1.0 / c.scale])
-    (center, n, radius), r, J, it = _gauss_newton(
-        _circle_fun(c.centred), _circle_apply, start, weights, "circle"
-    )
-    H = _gram(J)
+    fast = _circle_gauss_newton(np.ascontiguousarray(c.centred.T), *start, weights)
+    if fast is not None:
+        (center, n, radius), r, H, (u, v), it = fast
+    else:
+        (center, n, radius), r, J, it = _gauss_newton(
+            _circle_fun(c.centred), _circle_apply, start, weights, "circle"
+        )
+        H = _gram(J)
+        u, v = perpendicular_basis(n)
     _check_determined(H, weights, "circle")
     N = len(P)
     residuals = np.hypot(r[:N], r[N:])
-    u, v = perpendicular_basis(n)
     G = np.zeros((7, 6))
     G[:3, :3] = np.eye(3)
     G[3:6, 3], G[3:6, 4] = u, v

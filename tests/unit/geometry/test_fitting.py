@@ -216,6 +216,29 @@ def test_circle_on_a_60_degree_arc_far_away() -> None:
     )
 
 
+def test_circle_fast_path_agrees_with_the_damped_solver(monkeypatch) -> None:
+    """The one-pass circle Gauss–Newton and the damped generic solver (forced) give the
+    same circle and covariance; the residuals are the true distances in space."""
+    import rworld.geometry.fitting as fitting
+
+    rng = np.random.default_rng(RNG_SEED)
+    n = np.array([0.3, -0.4, 0.5]) / np.linalg.norm([0.3, -0.4, 0.5])
+    u, v = perpendicular_basis(n)
+    a = rng.uniform(0, np.pi / 3, 500)
+    center = np.array([1.0, 2.0, 3.0])
+    P = center + 0.02 * (np.outer(np.cos(a), u) + np.outer(np.sin(a), v))
+    P += rng.normal(0, 1e-5, P.shape)
+    fast = fit_circle(P)
+    np.testing.assert_allclose(fast.residuals, fast.feature.distance(P), rtol=0, atol=1e-15)
+    monkeypatch.setattr(fitting, "_circle_gauss_newton", lambda *args: None)
+    slow = fit_circle(P)
+    np.testing.assert_allclose(slow.feature.center, fast.feature.center, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(slow.feature.normal, fast.feature.normal, rtol=0, atol=1e-11)
+    assert slow.feature.radius == pytest.approx(fast.feature.radius, abs=1e-12)
+    np.testing.assert_allclose(slow.covariance, fast.covariance, rtol=1e-6, atol=1e-24)
+    assert fast.rms == pytest.approx(slow.rms, rel=1e-10)
+
+
 def test_circle_degenerate() -> None:
     with pytest.raises(DegenerateGeometryError, match="collinear"):
         fit_circle([[0, 0, 0], [1, 1, 1], [2, 2, 2], [3, 3, 3]])
