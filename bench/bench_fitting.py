@@ -7,6 +7,8 @@ Figures (all in one run, same data for both sides):
   defaults are tried first; on failure ``full_matrices=False`` is used and the
   failure is reported as its own figure);
 - sphere fit of 10³ and 10⁵ points (60° cap, 10 µm noise) vs ``Sphere.best_fit``;
+- circle fit in 3D of 10³ and 10⁵ points (60° arc, 10 µm noise), ours only
+  (scikit-spatial's ``Circle.best_fit`` takes 2D points only);
 - cylinder fit of 10³ points (half cylinder, 10 µm noise) vs ``Cylinder.best_fit``;
   10⁵ points ours only (scikit-spatial tries to allocate an N×N matrix there, see
   ../shared/BASELINES.md, so it is not run);
@@ -22,7 +24,13 @@ from __future__ import annotations
 import numpy as np
 
 from bench.harness import Result, median_time
-from rworld.geometry.fitting import fit_cylinder, fit_plane, fit_sphere, perpendicular_basis
+from rworld.geometry.fitting import (
+    fit_circle,
+    fit_cylinder,
+    fit_plane,
+    fit_sphere,
+    perpendicular_basis,
+)
 from tests.reference.metrology.nullspace import Case, build_cylinder, build_sphere
 
 try:  # the bench extra
@@ -123,6 +131,34 @@ def _sphere(rng: np.random.Generator) -> list[Result]:
     return out
 
 
+def _circle_points(n: int, rng: np.random.Generator) -> np.ndarray:
+    normal = np.array([0.3, -0.4, 0.5]) / np.linalg.norm([0.3, -0.4, 0.5])
+    u, v = perpendicular_basis(normal)
+    a = rng.uniform(0, np.pi / 3, n)
+    r = 0.02 + rng.normal(0, 1e-5, n)
+    h = rng.normal(0, 1e-5, n)
+    return (
+        np.array([1.0, 2.0, 3.0])
+        + r[:, None] * (np.outer(np.cos(a), u) + np.outer(np.sin(a), v))
+        + np.outer(h, normal)
+    )
+
+
+def _circle(rng: np.random.Generator) -> list[Result]:
+    out = []
+    for n, repeat in ((10**3, 50), (10**5, 5)):
+        P = _circle_points(n, rng)
+        ours = median_time(lambda P=P: fit_circle(P), repeat=repeat)
+        out.append(
+            Result(
+                f"circle fit in 3D, {n:.0e} points, 60° arc (scikit-spatial: 2D circles only)",
+                ours * 1e3,
+                "ms",
+            )
+        )
+    return out
+
+
 def _cylinder(rng: np.random.Generator) -> list[Result]:
     P = _cylinder_points(10**3, rng)
     ours = median_time(lambda: fit_cylinder(P), repeat=20)
@@ -214,4 +250,4 @@ def _accuracy() -> list[Result]:
 
 def run() -> list[Result]:
     rng = np.random.default_rng(20261214)
-    return _plane(rng) + _sphere(rng) + _cylinder(rng) + _accuracy()
+    return _plane(rng) + _sphere(rng) + _circle(rng) + _cylinder(rng) + _accuracy()
