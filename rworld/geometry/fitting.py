@@ -1189,6 +1189,10 @@ def _fibonacci_hemisphere(n: int) -> Array:
 #: Candidate axis directions tried for a cylinder's start besides the three PCA axes.
 _CYLINDER_DIRECTIONS = _fibonacci_hemisphere(60)
 
+#: ... and their perpendicular bases (``perpendicular_basis``), as rows.
+_CYLINDER_U = np.array([perpendicular_basis(a)[0] for a in _CYLINDER_DIRECTIONS])
+_CYLINDER_V = np.array([perpendicular_basis(a)[1] for a in _CYLINDER_DIRECTIONS])
+
 #: Starts refined by Gauss-Newton (the best by the cost of their projected 2D circle).
 _CYLINDER_STARTS = 4
 
@@ -1221,30 +1225,57 @@ def _cylinder_starts(c: _Centred) -> list[tuple[Array, tuple[float, float, float
     stride = max(1, len(c.centred) // _CYLINDER_SCORE_POINTS)
     Qs = c.centred[::stride]
     directions = np.vstack([c.eigenvectors.T, _CYLINDER_DIRECTIONS])
-    scored = []
+    pca = [perpendicular_basis(a) for a in c.eigenvectors.T]
+    U = np.vstack([np.array([u for u, _ in pca]), _CYLINDER_U])
+    V = np.vstack([np.array([v for _, v in pca]), _CYLINDER_V])
     with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
-        for a in directions:
-            u, v = perpendicular_basis(a)
-            x, y = Qs @ u, Qs @ v
-            xa, xb, radius = _kasa_2d(x, y)
-            if not np.isfinite(radius) or radius > 1e6 * c.scale:
-                continue
-            cost = float(np.sum((np.hypot(x - xa, y - xb) - radius) ** 2))
-            if np.isfinite(cost):
-                scored.append((cost, a))
-    scored.sort(key=lambda item: item[0])
-    chosen: list[Array] = []
+        # every direction at once: row j holds the points projected across direction j
+        # (rows, so that every reduction runs over contiguous values; ``np.hypot`` is
+        # avoided: 18 ns a value against ~3 for the square root of the squares)
+        XY = np.vstack([U, V]) @ np.ascontiguousarray(Qs.T)
+        X, Y = XY[: len(U)], XY[len(U) :]
+        xa, xb, radius = _kasa_2d_rows(X, Y)
+        dx, dy = X - xa[:, None], Y - xb[:, None]
+        dx *= dx
+        dy *= dy
+        dx += dy
+        np.sqrt(dx, out=dx)
+        dx -= radius[:, None]
+        cost = np.einsum("ij,ij->i", dx, dx)
+        keep = np.isfinite(radius) & (radius <= 1e6 * c.scale) & np.isfinite(cost)
+    order = [int(j) for j in np.flatnonzero(keep)[np.argsort(cost[keep], kind="stable")]]
+    chosen: list[int] = []
     wanted = _CYLINDER_STARTS_FEW if c.n <= _CYLINDER_FEW_POINTS else _CYLINDER_STARTS
-    for _, a in scored:
-        if all(abs(float(a @ b)) < 0.985 for b in chosen):
-            chosen.append(a)
+    for j in order:
+        if all(abs(float(directions[j] @ directions[i])) < 0.985 for i in chosen):
+            chosen.append(j)
         if len(chosen) == wanted:
             break
-    out = []
-    for a in chosen:
-        u, v = perpendicular_basis(a)
-        out.append((a, _kasa_2d(Qs @ u, Qs @ v)))
-    return out
+    return [(directions[j], (float(xa[j]), float(xb[j]), float(radius[j]))) for j in chosen]
+
+
+def _kasa_2d_rows(X: Array, Y: Array) -> tuple[Array, Array, Array]:
+    """:func:`_kasa_2d` of each row pair (X[j], Y[j]), vectorised over rows.
+
+    The same normal equations and elimination; the rows whose 2×2 is near singular
+    are solved one by one by :func:`_kasa_2d` (its SVD fallback).
+    """
+    n = float(X.shape[1])
+    Z = X * X + Y * Y
+    sx, sy, sz = X.sum(axis=1), Y.sum(axis=1), Z.sum(axis=1)
+    sxx, sxy, syy = (np.einsum("ij,ij->i", A, B) for A, B in ((X, X), (X, Y), (Y, Y)))
+    sxz, syz = np.einsum("ij,ij->i", X, Z), np.einsum("ij,ij->i", Y, Z)
+    b00, b01, b11 = 4.0 * (sxx - sx * sx / n), 4.0 * (sxy - sx * sy / n), 4.0 * (syy - sy * sy / n)
+    h0, h1 = 2.0 * (sxz - sx * sz / n), 2.0 * (syz - sy * sz / n)
+    det = b00 * b11 - b01 * b01
+    a = (b11 * h0 - b01 * h1) / det
+    b = (b00 * h1 - b01 * h0) / det
+    r2 = (sz - 2.0 * sx * a - 2.0 * sy * b) / n + a * a + b * b
+    radius = np.sqrt(r2)
+    direct = (b00 > 0.0) & (det > tolerance.FIT_CERTAIN_SPREAD * (b00 + b11) ** 2) & (r2 > 0)
+    for j in np.flatnonzero(~direct):
+        a[j], b[j], radius[j] = _kasa_2d(X[j], Y[j])
+    return a, b, radius
 
 
 def fit_cylinder(

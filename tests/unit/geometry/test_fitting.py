@@ -351,3 +351,52 @@ def test_covariance_matches_monte_carlo(kind: str) -> None:
     np.testing.assert_allclose(
         np.sqrt(np.diag(predicted)), np.sqrt(np.diag(empirical)), rtol=0.25, atol=1e-12
     )
+
+
+def test_cylinder_start_search_vectorised_equals_one_direction_at_a_time() -> None:
+    """The batched start scoring picks the directions (and circles) the plain loop over
+    directions does: scalar Kåsa fit and cost Σ(ρ − r)² per direction."""
+    import rworld.geometry.fitting as fitting
+
+    def reference(c):
+        stride = max(1, len(c.centred) // fitting._CYLINDER_SCORE_POINTS)
+        Qs = c.centred[::stride]
+        scored = []
+        for a in np.vstack([c.eigenvectors.T, fitting._CYLINDER_DIRECTIONS]):
+            u, v = perpendicular_basis(a)
+            x, y = Qs @ u, Qs @ v
+            xa, xb, radius = fitting._kasa_2d(x, y)
+            if np.isfinite(radius) and radius <= 1e6 * c.scale:
+                scored.append((float(np.sum((np.hypot(x - xa, y - xb) - radius) ** 2)), a))
+        scored.sort(key=lambda item: item[0])
+        chosen = []
+        wanted = (
+            fitting._CYLINDER_STARTS_FEW
+            if c.n <= fitting._CYLINDER_FEW_POINTS
+            else fitting._CYLINDER_STARTS
+        )
+        for _, a in scored:
+            if all(abs(float(a @ b)) < 0.985 for b in chosen):
+                chosen.append(a)
+            if len(chosen) == wanted:
+                break
+        return chosen
+
+    rng = np.random.default_rng(RNG_SEED)
+    for n in (6, 8, 15, 100, 1000):
+        d = rng.normal(size=3)
+        d /= np.linalg.norm(d)
+        u, v = perpendicular_basis(d)
+        a = rng.uniform(0, rng.uniform(0.5, 2 * np.pi), n)
+        z = rng.uniform(-0.05, 0.05, n)
+        P = (
+            rng.normal(size=3)
+            + np.outer(z, d)
+            + 0.02 * (np.outer(np.cos(a), u) + np.outer(np.sin(a), v))
+        )
+        c = fitting._centre(P, "cylinder")
+        got = fitting._cylinder_starts(c)
+        expected = reference(c)
+        assert len(got) == len(expected)
+        for (axis, _), want in zip(got, expected, strict=True):
+            np.testing.assert_array_equal(axis, want)
