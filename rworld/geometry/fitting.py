@@ -15,7 +15,10 @@ returned as the answer.
   ``tolerance.FIT_STEP`` (relative to the data scale) or the cost sits on its
   round-off floor. A small dedicated solver rather than ``scipy.optimize.least_squares``:
   the Jacobians are analytic and tiny (≤ 6 columns), and scipy's per-call overhead
-  would dominate the 10³-point fits.
+  would dominate the 10³-point fits. Each kind first runs an undamped one-pass form
+  of it (coordinates as contiguous rows, one product per iteration for JᵀJ and Jᵀr,
+  the same stopping rules), falling back to the damped solver whenever a step does
+  not lower the cost.
 - point: the mean of repeated probes.
 
 Every fit returns a :class:`FitResult`: the feature (canonical geometry of API.md),
@@ -1278,6 +1281,90 @@ def _kasa_2d_rows(X: Array, Y: Array) -> tuple[Array, Array, Array]:
     return a, b, radius
 
 
+def _cylinder_gauss_newton(
+    X: Array, state: tuple[Array, Array, float], weights: Array
+) -> tuple[tuple[Array, Array, float], Array, Array, tuple[Array, Array], int] | None:
+    """Plain Gauss–Newton for the cylinder, one pass over the points per iteration.
+
+    The residuals, Jacobian, parametrisation (:func:`_cylinder_fun`,
+    :func:`_cylinder_apply`) and stopping rules of :func:`_gauss_newton`, laid out as
+    for the circle: ``X`` (3, N) centred coordinates as contiguous rows, a (6, N)
+    buffer of the 5 Jacobian rows and the residuals, one product for JᵀJ and Jᵀr;
+    the final residuals moved by the last step to first order; JᵀJ of the last pass
+    returned with the basis (u, v) its columns refer to. None when a step does not
+    lower the cost or cannot be solved (the caller then runs the damped solver).
+    """
+    x0, a, radius = state
+    N = X.shape[1]
+    F = np.empty((6, N))
+    F[4] = -1.0
+    D = np.empty((3, N))
+    L = np.empty((3, N))
+    rho = np.empty(N)
+    s = 1.0 / weights
+    ss = np.outer(s, s)
+    cost_prev = np.inf
+    prev_size = 1.0  # as _gauss_newton
+    wide = N > _WIDE_BLOCK
+    for iteration in range(1, tolerance.FIT_MAX_ITERATIONS + 1):
+        u, v = perpendicular_basis(a)
+        np.subtract(X, x0[:, None], out=D)
+        np.matmul(np.array([u, v, a]), D, out=L)  # (q − x0)·u, ·v, ·a
+        np.einsum("ij,ij->j", L[:2], L[:2], out=rho)
+        np.sqrt(rho, out=rho)
+        np.negative(rho, out=rho)
+        np.divide(L[:2], rho, out=F[:2])  # d ρ / d shift = −(q − x0)·u / ρ
+        np.multiply(F[:2], L[2], out=F[2:4])  # d ρ / d tilt = (q − x0)·a · d ρ / d shift
+        np.negative(rho, out=rho)
+        np.subtract(rho, radius, out=F[5])
+        r = F[5]
+        cost = _sumsq(r) if wide else float(r @ r)
+        if not cost <= cost_prev * (1.0 + tolerance.FIT_COST_ROUNDOFF):
+            return None
+        if wide:
+            G = np.zeros((5, 6))
+            for i in range(0, N, _WIDE_BLOCK):
+                blk = F[:, i : i + _WIDE_BLOCK]
+                G += blk[:5] @ blk.T
+        else:
+            G = F[:5] @ F.T
+        H = G[:, :5]
+        try:
+            z = np.linalg.solve(H * ss, -(G[:, 5] * s))
+        except np.linalg.LinAlgError:
+            return None
+        if not np.all(np.isfinite(z)):
+            return None
+        step = z * s
+        size = float(np.max(np.abs(z)))
+        decrease = cost_prev - cost
+        x0, a, radius = _cylinder_apply((x0, a, radius), step)
+        if (
+            size < tolerance.FIT_STEP
+            or (size < tolerance.FIT_STAGNATION_STEP and decrease <= 1e-12 * cost)
+            or (
+                size < tolerance.FIT_PREDICTED_STEP and size * size / prev_size < tolerance.FIT_STEP
+            )
+        ):
+            return (x0, a, radius), r + step @ F[:5], H.copy(), (u, v), iteration
+        cost_prev, prev_size = cost, size
+    raise NotConvergedError(
+        f"cylinder fit did not converge in {tolerance.FIT_MAX_ITERATIONS} iterations; "
+        "check the points belong to one cylinder and are not far off it"
+    )
+
+
+def _refine_cylinder(
+    X: Array, Q: Array, state: tuple[Array, Array, float], weights: Array
+) -> tuple[tuple[Array, Array, float], Array, Array, tuple[Array, Array], int]:
+    """The one-pass Gauss–Newton from ``state``; the damped solver where it gives up."""
+    fast = _cylinder_gauss_newton(X, state, weights)
+    if fast is not None:
+        return fast
+    state, r, J, it = _gauss_newton(_cylinder_fun(Q), _cylinder_apply, state, weights, "cylinder")
+    return state, r, _gram(J), perpendicular_basis(state[1]), it
+
+
 def fit_cylinder(
     points: ArrayLike, *, probe_radius: float = 0.0, material: str = "outside"
 ) -> FitResult:
@@ -1319,27 +1406,28 @@ def fit_cylinder(
     # The starts compete on a subsample (all points when there are few); the winners
     # are then refined on all points, best first, until one converges.
     stride = max(1, c.n // _CYLINDER_SELECT_POINTS)
-    sample_fun = _cylinder_fun(c.centred[::stride])
+    Qs = c.centred[::stride]
+    Xs = np.ascontiguousarray(Qs.T)
     candidates: list[tuple[float, Any]] = []
     errors: list[Exception] = []
     for a0, (xa, xb, radius0) in _cylinder_starts(c):
         u0, v0 = perpendicular_basis(a0)
         start = (xa * u0 + xb * v0, a0, radius0)
         try:
-            state, r, J, it = _gauss_newton(sample_fun, _cylinder_apply, start, weights, "cylinder")
+            refined = _refine_cylinder(Xs, Qs, start, weights)
         except (NotConvergedError, DegenerateGeometryError, np.linalg.LinAlgError) as exc:
             errors.append(exc)
             continue
-        candidates.append((_sumsq(r), (state, r, J, it)))
+        candidates.append((_sumsq(refined[1]), refined))
     candidates.sort(key=lambda item: item[0])
     best: tuple[float, Any] | None = None
     if stride == 1:
         best = candidates[0] if candidates else None
     else:
-        fun = _cylinder_fun(c.centred)
+        X = np.ascontiguousarray(c.centred.T)
         for _, (state, *_rest) in candidates:
             try:
-                best = (0.0, _gauss_newton(fun, _cylinder_apply, state, weights, "cylinder"))
+                best = (0.0, _refine_cylinder(X, c.centred, state, weights))
                 break
             except (NotConvergedError, DegenerateGeometryError, np.linalg.LinAlgError) as exc:
                 errors.append(exc)
@@ -1349,12 +1437,10 @@ def fit_cylinder(
         raise DegenerateGeometryError(
             "the points do not determine a cylinder; probe more points around and along it"
         )
-    (x0, a, radius), r, J, it = best[1]
-    H = _gram(J)
+    (x0, a, radius), r, H, (u, v), it = best[1]
     _check_determined(H, weights, "cylinder")
-    # G maps the minimal parameters (in the basis the Jacobian was built in) to the
-    # canonical (point, direction, radius); a flip of the direction flips its rows.
-    u, v = perpendicular_basis(a)
+    # G maps the minimal parameters (in the basis (u, v) the Jacobian was built in) to
+    # the canonical (point, direction, radius); a flip of the direction flips its rows.
     G = np.zeros((7, 5))
     G[:3, 0], G[:3, 1] = u, v
     G[:3, 2] = -(x0 @ u) * a

@@ -400,3 +400,29 @@ def test_cylinder_start_search_vectorised_equals_one_direction_at_a_time() -> No
         assert len(got) == len(expected)
         for (axis, _), want in zip(got, expected, strict=True):
             np.testing.assert_array_equal(axis, want)
+
+
+@pytest.mark.parametrize("n", [300, 9000])
+def test_cylinder_fast_path_agrees_with_the_damped_solver(monkeypatch, n: int) -> None:
+    """One-pass Gauss–Newton against the damped generic solver (forced), on all points
+    and (9,000 points) on a subsample first; residuals are the true distances."""
+    import rworld.geometry.fitting as fitting
+
+    rng = np.random.default_rng(RNG_SEED + n)
+    d = np.array([1.0, 2.0, 2.0]) / 3.0
+    u, v = perpendicular_basis(d)
+    a = rng.uniform(0, np.pi / 2, n)
+    z = rng.uniform(-0.05, 0.05, n)
+    r = 0.02 + rng.normal(0, 1e-5, n)
+    P = np.array([5.0, -3.0, 2.0]) + np.outer(z, d)
+    P += r[:, None] * (np.outer(np.cos(a), u) + np.outer(np.sin(a), v))
+    fast = fit_cylinder(P)
+    axis = fast.feature
+    q = P - axis.point
+    dist = np.linalg.norm(q - np.outer(q @ axis.direction, axis.direction), axis=1)
+    np.testing.assert_allclose(fast.residuals, dist - axis.radius, rtol=0, atol=1e-15)
+    monkeypatch.setattr(fitting, "_cylinder_gauss_newton", lambda *args: None)
+    slow = fit_cylinder(P).feature
+    np.testing.assert_allclose(slow.direction, axis.direction, rtol=0, atol=1e-11)
+    np.testing.assert_allclose(slow.point, axis.point, rtol=0, atol=1e-12)
+    assert slow.radius == pytest.approx(axis.radius, abs=1e-12)
