@@ -106,7 +106,7 @@ class Registration:
         covariances (independent between features) are propagated to first order
         through the solve as computed: C2 through the Kabsch rotation and the
         least-squares translation (implicit differentiation of both), C1 through the
-        intersection points (central differences) and the point registration
+        intersection points (analytic derivatives) and the point registration
         (``covariance_source='features'``; checked against 500 Monte Carlo repeats
         within 10 %). Otherwise it is estimated as σ̂² (JᵀJ)⁻¹ from all residual rows
         (direction rows dimensionless, the rest metres, one common σ̂² = SSR/(rows −
@@ -536,11 +536,78 @@ def _pose_jacobian_oriented(pairs: list[tuple[Feature, Feature]], R: Array, t: A
     return np.vstack([L_rot, L_t])
 
 
+def _intersection_derivatives(op: str, features: Sequence[Feature]) -> list[Array]:
+    """d(measured intersection point)/d(parameters) (3, p) of each feature taking part.
+
+    Parameters in the fit covariance order (plane: normal, offset; line: point,
+    direction; point: centre). Analytic; every one is unchanged by the normalisation
+    of a normal or direction (a change of n or d along itself moves nothing), so a
+    covariance with a radial part propagates as through the features' constructors.
+    """
+    I3 = np.eye(3)
+    if op == "point":
+        return [I3]
+    if op == "planes":
+        N = np.array([f.normal for f in features])  # type: ignore[union-attr]
+        x = _measured_intersection(op, features)
+        Ninv = np.linalg.inv(N)
+        # N x = −c: δx = −N⁻¹ (δN x + δc), row m of δN is δn_m
+        return [np.hstack([-np.outer(Ninv[:, m], x), -Ninv[:, m : m + 1]]) for m in range(3)]
+    if op == "line_plane":
+        line, plane = features
+        d, n = line.direction, plane.normal  # type: ignore[union-attr]
+        p, c = line.point, plane.offset  # type: ignore[union-attr]
+        g = float(n @ d)
+        f = float(n @ p) + c
+        x = p - d * (f / g)
+        A = I3 - np.outer(d, n) / g
+        return [np.hstack([A, -(f / g) * A]), np.hstack([-np.outer(d, x) / g, -d[:, None] / g])]
+    # two lines: closest points a1 = p1 + s d1, a2 = p2 + t d2 with (a1 − a2)·d1 = 0 and
+    # (a1 − a2)·d2 = 0, differentiated implicitly in (s, t)
+    l1, l2 = features
+    p1, d1, p2, d2 = l1.point, l1.direction, l2.point, l2.direction  # type: ignore[union-attr]
+    b1, b2 = line_line_closest_points(l1, l2)  # type: ignore[arg-type]
+    s = float((b1 - p1) @ d1)
+    t = float((b2 - p2) @ d2)
+    w = b1 - b2
+    bb = float(d1 @ d2)
+    # dF/d(p1, d1, p2, d2), F = (F1, F2)
+    dF = np.zeros((2, 12))
+    dF[0, 0:3], dF[0, 3:6], dF[0, 6:9], dF[0, 9:12] = d1, w + s * d1, -d1, -t * d1
+    dF[1, 0:3], dF[1, 3:6], dF[1, 6:9], dF[1, 9:12] = d2, s * d2, -d2, w - t * d2
+    dst = -np.linalg.solve(np.array([[1.0, -bb], [bb, -1.0]]), dF)  # d(s, t)/dy
+    da1 = np.outer(d1, dst[0])
+    da1[:, 0:3] += I3
+    da1[:, 3:6] += s * I3
+    da2 = np.outer(d2, dst[1])
+    da2[:, 6:9] += I3
+    da2[:, 9:12] += t * I3
+    for D in (da1, da2):  # directions move only across themselves
+        D[:, 3:6] = D[:, 3:6] @ (I3 - np.outer(d1, d1))
+        D[:, 9:12] = D[:, 9:12] @ (I3 - np.outer(d2, d2))
+    full = 0.5 * (da1 + da2) if op == "lines_mid" else da1 if op == "lines_1" else da2
+    return [full[:, :6], full[:, 6:]]
+
+
 def _intersection_jacobian(
     pairs: list[tuple[Feature, Feature]],
     plan: list[tuple[str, tuple[int, ...], Array, str]],
 ) -> Array:
-    """d(measured intersection points)/dy (3K, m), by central differences per feature."""
+    """d(measured intersection points)/dy (3K, m) of the C1 plan, analytic."""
+    offsets, m = _offsets(pairs)
+    J = np.zeros((3 * len(plan), m))
+    for e, (op, idx, _, _) in enumerate(plan):
+        parts = _intersection_derivatives(op, [pairs[i][1] for i in idx])
+        for i, D in zip(idx, parts, strict=True):
+            J[3 * e : 3 * e + 3, offsets[i] : offsets[i] + D.shape[1]] += D
+    return J
+
+
+def _intersection_jacobian_numeric(
+    pairs: list[tuple[Feature, Feature]],
+    plan: list[tuple[str, tuple[int, ...], Array, str]],
+) -> Array:
+    """:func:`_intersection_jacobian` by central differences (the check of the analytic one)."""
     offsets, m = _offsets(pairs)
     J = np.zeros((3 * len(plan), m))
     measured = [f for _, f in pairs]

@@ -203,9 +203,9 @@ UNIT_ROUNDOFF = 1e-15
 COVARIANCE_SYMMETRY = 1e-9
 
 #: Central-difference step (relative: metres for lengths, 1 for unit vectors, scaled by
-#: max(1, |value|)) used to differentiate the C1 intersection points with respect to the
-#: measured features' parameters: truncation ~ step² ≈ 1e-14, round-off ~ eps/step ≈ 2e-10
-#: relative, both far below what a covariance needs.
+#: max(1, |value|)) of the numeric reference for the derivatives of the C1 intersection
+#: points (``register._intersection_jacobian_numeric``, which checks the analytic ones):
+#: truncation ~ step² ≈ 1e-12, round-off ~ eps/step ≈ 2e-10 relative.
 INTERSECTION_DIFFERENCE_STEP = 1e-6
 
 #: A fit's degeneracy is certain to be absent, without an eigen-decomposition, when a

@@ -355,3 +355,32 @@ def test_propagated_covariance_monte_carlo_planes() -> None:
     empirical = np.sqrt(np.diag(np.cov(np.array(estimates).T)))
     predicted = np.sqrt(np.diag(np.mean(covs, axis=0)))
     np.testing.assert_allclose(predicted, empirical, rtol=0.10)
+
+
+def test_intersection_jacobian_analytic_equals_central_differences() -> None:
+    """Every C1 intersection (point, two lines skew and intersecting, line-plane, three
+    planes): the analytic derivatives against central differences through the
+    features' constructors, with noisy (non-unit-perturbed) measured features."""
+    from rworld.calibration.register import (
+        _intersection_jacobian,
+        _intersection_jacobian_numeric,
+        _intersection_plan,
+    )
+
+    rng = np.random.default_rng(11)
+    T = _pose(4)
+    crossing = [Line([0.1, 0.1, 0.0], [1, 0, 0]), Line([0.1, 0.1, 0.0], [0, 1, 0.2])]
+    features = MIXED + crossing
+    pairs = [(f, _perturbed(f.transformed(T), rng)) for f in features]
+    plan = _intersection_plan([n for n, _ in pairs])
+    assert {op for op, *_ in plan} == {
+        "point",
+        "lines_1",
+        "lines_2",
+        "lines_mid",
+        "line_plane",
+        "planes",
+    }
+    analytic = _intersection_jacobian(pairs, plan)
+    numeric = _intersection_jacobian_numeric(pairs, plan)
+    np.testing.assert_allclose(analytic, numeric, rtol=0, atol=1e-8 * np.abs(numeric).max())
