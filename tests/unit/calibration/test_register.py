@@ -176,10 +176,11 @@ def test_pairs_from_dicts_and_json_body() -> None:
 
 
 def test_pose_covariance_is_of_the_right_size_monte_carlo() -> None:
-    """The 6×6 covariance (rotation vector, translation) against 400 noisy repeats.
-
-    The two-step estimator (rotation first) is not the joint least-squares one, so the
-    prediction is only expected within about a third; measured about 20 % low.
+    """The residual-based 6×6 covariance (no feature covariances given) against 400
+    noisy repeats: one common σ̂² over rows in mixed units and a two-step estimator, so
+    it is only expected within about a third (measured about 20 % low here). With the
+    features' covariances it is propagated instead: see the test below and
+    tests/reference/metrology/test_pose_covariance_monte_carlo.py.
     """
     from scipy.spatial.transform import Rotation as Rot
 
