@@ -15,7 +15,10 @@ returned as the answer.
   ``tolerance.FIT_STEP`` (relative to the data scale) or the cost sits on its
   round-off floor. A small dedicated solver rather than ``scipy.optimize.least_squares``:
   the Jacobians are analytic and tiny (≤ 6 columns), and scipy's per-call overhead
-  would dominate the 10³-point fits.
+  would dominate the 10³-point fits. Each kind first runs an undamped one-pass form
+  of it (coordinates as contiguous rows, one product per iteration for JᵀJ and Jᵀr,
+  the same stopping rules), falling back to the damped solver whenever a step does
+  not lower the cost.
 - point: the mean of repeated probes.
 
 Every fit returns a :class:`FitResult`: the feature (canonical geometry of API.md),
@@ -39,6 +42,7 @@ more points spread around and along a cylinder.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any
@@ -161,15 +165,21 @@ class FitResult:
 def perpendicular_basis(n: ArrayLike) -> tuple[Array, Array]:
     """Two unit vectors (u, v) with (u, v, n) a right-handed orthonormal basis.
 
-    Deterministic: u is built from the coordinate axis least aligned with ``n``.
+    Deterministic: u = n × e / |n × e| with e the coordinate axis least aligned with
+    ``n`` (the first on ties), v = n × u. In plain floats: the fits call this at every
+    Gauss–Newton step, where ``np.cross`` cost ~10 µs a call.
     """
-    n = np.asarray(n, dtype=float)
-    e = np.zeros(3)
-    e[int(np.argmin(np.abs(n)))] = 1.0
-    u = np.cross(n, e)
-    u /= np.linalg.norm(u)
-    v = np.cross(n, u)
-    return u, v
+    x, y, z = np.asarray(n, dtype=float).reshape(3).tolist()
+    ax, ay, az = abs(x), abs(y), abs(z)
+    if ax <= ay and ax <= az:  # n × e_x
+        u0, u1, u2 = 0.0, z, -y
+    elif ay <= az:  # n × e_y
+        u0, u1, u2 = -z, 0.0, x
+    else:  # n × e_z
+        u0, u1, u2 = y, -x, 0.0
+    norm = math.sqrt(u0 * u0 + u1 * u1 + u2 * u2)
+    u0, u1, u2 = u0 / norm, u1 / norm, u2 / norm
+    return np.array([u0, u1, u2]), np.array([y * u2 - z * u1, z * u0 - x * u2, x * u1 - y * u0])
 
 
 #: Rows per block for products of tall (N, k) arrays. Large single BLAS calls on
@@ -226,12 +236,17 @@ def _sumsq(r: Array) -> float:
     return float(np.einsum("i,i->", r, r))
 
 
-def _points(points: ArrayLike | Sequence[ArrayLike], kind: str) -> Array:
+def _points(points: ArrayLike | Sequence[ArrayLike], kind: str, check_finite: bool = True) -> Array:
+    """Points (N, 3) as floats, at least ``MIN_POINTS[kind]`` of them.
+
+    ``check_finite=False`` skips the pass over an ndarray's values for a caller that
+    checks the finiteness of its own sums instead (NaN and inf propagate into them).
+    """
     if isinstance(points, np.ndarray):
         P = np.asarray(points, dtype=float)
         if P.ndim != 2 or P.shape[1] != 3:
             raise InvalidGeometryError(f"points must have shape (N, 3), got {P.shape}")
-        if not np.all(np.isfinite(P)):
+        if check_finite and not np.all(np.isfinite(P)):
             raise InvalidGeometryError("points contain NaN or infinite values; give finite numbers")
     else:
         P = stack_points(list(points))  # type: ignore[arg-type]
@@ -653,37 +668,16 @@ def _sphere_apply(state: tuple[Array, float], step: Array) -> tuple[Array, float
     return state[0] + step[:3], state[1] + float(step[3])
 
 
-def _algebraic_sphere(Q: Array, scatter: Array | None = None) -> tuple[Array, float]:
-    """Linear (Kåsa) start: |q|² = 2 q·c + k, r² = k + |c|²; biased on caps.
+def _sphere_step(M: list[list[float]]) -> list[float] | None:
+    """Solve the sphere's 4×4 normal equations by eliminating the radius, in floats.
 
-    Solved from its 4×4 normal equations: the data are centred (Σq = 0, so the
-    system is block diagonal up to round-off and well conditioned), and this is only
-    the start of the geometric iteration. ``scatter`` = QᵀQ when already known.
+    ``M`` is the 5×5 Gram matrix of the rows (e (3), 1, r) as nested lists: its
+    leading 4×4 block H = [[A, s], [sᵀ, N]] and last column g (the right-hand side).
+    The Schur complement B = A − s sᵀ/N (3×3, symmetric positive definite) is solved
+    by its adjugate, then the radius step follows. Cheaper than a LAPACK call through
+    numpy at this size; None when B is not positive definite (the caller falls back).
     """
-    N = len(Q)
-    b = np.einsum("ij,ij->i", Q, Q)
-    A = np.zeros((4, 4))
-    A[:3, :3] = 4.0 * (Q.T @ Q if scatter is None else scatter)
-    A[3, 3] = N
-    rhs = np.append(2.0 * _t_times(Q, b), b.sum())
-    fast = _sphere_step(A, rhs)
-    x = np.array(fast) if fast is not None else np.linalg.solve(A, rhs)
-    r2 = x[3] + x[:3] @ x[:3]
-    center = x[:3]
-    radius = float(np.sqrt(r2)) if r2 > 0 else float(np.mean(np.linalg.norm(Q - center, axis=1)))
-    return center, radius
-
-
-def _sphere_step(H: Array, g: Array) -> list[float] | None:
-    """Solve the sphere's 4×4 normal equations by eliminating the radius.
-
-    H = [[A, s], [sᵀ, N]]: the Schur complement A − s sᵀ/N (3×3, symmetric positive
-    definite) is solved by its adjugate in plain floats, then the radius step
-    follows. Cheaper than a LAPACK call through numpy at this size; None when the
-    complement is not positive definite (the caller falls back).
-    """
-    (a00, a01, a02, s0), (_, a11, a12, s1), (_, _, a22, s2), (_, _, _, n) = H.tolist()
-    g0, g1, g2, g3 = g.tolist()
+    (a00, a01, a02, s0, g0), (_, a11, a12, s1, g1), (_, _, a22, s2, g2), (_, _, _, n, g3) = M[:4]
     b00, b01, b02 = a00 - s0 * s0 / n, a01 - s0 * s1 / n, a02 - s0 * s2 / n
     b11, b12, b22 = a11 - s1 * s1 / n, a12 - s1 * s2 / n, a22 - s2 * s2 / n
     h0, h1, h2 = g0 - s0 * g3 / n, g1 - s1 * g3 / n, g2 - s2 * g3 / n
@@ -702,75 +696,115 @@ def _sphere_step(H: Array, g: Array) -> list[float] | None:
     return [x0, x1, x2, (g3 - s0 * x0 - s1 * x1 - s2 * x2) / n]
 
 
-def _gram_columns(A: Array) -> Array:
-    """A Aᵀ (k, k) for wide A (k, N), accumulated by blocks of columns (see ``_BLOCK``)."""
-    if A.shape[1] <= _BLOCK:
-        return A @ A.T
-    out = np.zeros((len(A), len(A)))
-    for i in range(0, A.shape[1], _BLOCK):
-        blk = A[:, i : i + _BLOCK]
-        out += blk @ blk.T
+def _sphere_inverse(H: list[list[float]]) -> tuple[Array, float] | None:
+    """H⁻¹ of the sphere's 4×4 normal matrix by the same radius elimination, in floats.
+
+    [[A, s], [sᵀ, N]]⁻¹ = [[B⁻¹, −B⁻¹s/N], [−sᵀB⁻¹/N, 1/N + sᵀB⁻¹s/N²]] with B the
+    Schur complement. Returns (H⁻¹, its trace); None when B is not positive definite.
+    """
+    (a00, a01, a02, s0), (_, a11, a12, s1), (_, _, a22, s2), (_, _, _, n) = (
+        row[:4] for row in H[:4]
+    )
+    b00, b01, b02 = a00 - s0 * s0 / n, a01 - s0 * s1 / n, a02 - s0 * s2 / n
+    b11, b12, b22 = a11 - s1 * s1 / n, a12 - s1 * s2 / n, a22 - s2 * s2 / n
+    c00 = b11 * b22 - b12 * b12
+    c01 = b02 * b12 - b01 * b22
+    c02 = b01 * b12 - b02 * b11
+    c11 = b00 * b22 - b02 * b02
+    c12 = b01 * b02 - b00 * b12
+    c22 = b00 * b11 - b01 * b01
+    det = b00 * c00 + b01 * c01 + b02 * c02
+    if not (b00 > 0.0 and c22 > 0.0 and det > 0.0):
+        return None
+    i00, i01, i02, i11, i12, i22 = (x / det for x in (c00, c01, c02, c11, c12, c22))
+    v0 = -(i00 * s0 + i01 * s1 + i02 * s2) / n
+    v1 = -(i01 * s0 + i11 * s1 + i12 * s2) / n
+    v2 = -(i02 * s0 + i12 * s1 + i22 * s2) / n
+    w = 1.0 / n - (s0 * v0 + s1 * v1 + s2 * v2) / n
+    inverse = np.array(
+        [[i00, i01, i02, v0], [i01, i11, i12, v1], [i02, i12, i22, v2], [v0, v1, v2, w]]
+    )
+    return inverse, i00 + i11 + i22 + w
+
+
+#: Columns per block for the sphere's (4, N) × (N, 5) sums. Measured at 10⁵ points:
+#: 165 µs in blocks of 2¹³ columns (each fits in L2 and runs on one thread) against
+#: 540 µs in blocks of 2¹⁶; and ``E @ E.T`` of one array with itself goes to a syrk
+#: that took 8 µs at 10³ points, where ``E[:4] @ E.T`` (a gemm) takes 1.8 µs.
+_WIDE_BLOCK = 1 << 13
+
+
+def _row_sums(E: Array) -> Array:
+    """E[:4] @ Eᵀ (4, 5) for wide E (5, N): the sums of products of its first 4 rows
+    with all 5, accumulated by blocks of columns (see ``_WIDE_BLOCK``)."""
+    if E.shape[1] <= _WIDE_BLOCK:
+        return E[:4] @ E.T
+    out = np.zeros((4, len(E)))
+    for i in range(0, E.shape[1], _WIDE_BLOCK):
+        blk = E[:, i : i + _WIDE_BLOCK]
+        out += blk[:4] @ blk.T
     return out
 
 
-def _columns_times(A: Array, y: Array) -> Array:
-    """A y (k,) for wide A (k, N) and y (N,), by blocks of columns."""
-    if A.shape[1] <= _BLOCK:
-        return A @ y
-    out = np.zeros(len(A))
-    for i in range(0, A.shape[1], _BLOCK):
-        out += A[:, i : i + _BLOCK] @ y[i : i + _BLOCK]
-    return out
+def _sumsq_small(r: Array) -> float:
+    """Σ rᵢ²: a BLAS dot for a short array (0.7 µs at 10³), ``_sumsq`` beyond."""
+    return float(r @ r) if len(r) <= _WIDE_BLOCK else _sumsq(r)
 
 
 def _sphere_gauss_newton(
-    Q: Array, center: Array, radius: float, scale: float
-) -> tuple[tuple[Array, float], Array, Array, int] | None:
-    """Plain Gauss–Newton for the sphere with JᵀJ and Jᵀr formed from sums.
+    X: Array, center: list[float], radius: float, scale: float
+) -> tuple[tuple[Array, float], Array, list[list[float]], int] | None:
+    """Plain Gauss–Newton for the sphere, one pass over the points per iteration.
 
-    J = [−e, −1] with e the unit vectors from the centre (never materialised as J).
-    The points are held as three contiguous coordinate rows (3, N), so every
-    elementwise operation runs over N values, not over rows of 3 (several times
-    faster at 10³ points). Stops when the step is below ``FIT_STEP`` (relative to
-    ``scale``) or the next step, predicted from the last two (``size² / previous``,
-    which bounds both the quadratic and the fast linear convergence of GN on small
-    residuals), is. Returns None when a step fails to lower the cost (the caller
-    then runs the damped solver), else ((centre, radius), r, JᵀJ, iterations).
+    ``X`` (3, N) holds the centred coordinates as contiguous rows, so every
+    elementwise operation runs over N values, not over rows of 3. Each pass fills a
+    (5, N) buffer with the unit vectors e from the centre, a row of ones and the
+    residuals r = |q − c| − r, and one product of its first four rows with all five
+    gives JᵀJ (J = [−e, −1], never materialised) and −Jᵀr at once; the 4×4 step is
+    then solved in plain floats (:func:`_sphere_step`). Stops when the step is below ``FIT_STEP``
+    (relative to ``scale``) or, once it is below ``FIT_PREDICTED_STEP``, when the next
+    step predicted from the last two (``size² / previous``, which bounds both the
+    quadratic and the fast linear convergence of GN on small residuals) is. The
+    residuals at the final centre and radius are then those of the last pass moved by
+    that last step to first order (r − e·δc − δr, one product; the second-order term
+    |δc|²/(2ρ) is below 1e-22 of the scale, far under round-off), and JᵀJ is that of
+    the last pass (it moves by a relative 1e-11 at most, nothing to a covariance).
+    Returns None when a step fails to lower the cost (the caller then runs the damped
+    solver), else ((centre, radius), r, JᵀJ as nested lists, iterations).
     """
-    X = np.ascontiguousarray(Q.T)
     N = X.shape[1]
-    ones = np.ones(N)
+    E = np.empty((5, N))
+    E[3] = 1.0
+    D, r = E[:3], E[4]
+    dist = np.empty(N)
+    cx, cy, cz = center
     prev_cost = np.inf
     prev_size = np.inf
-    done = False
-    H = np.empty((4, 4))
-    H[3, 3] = N
-    g = np.empty(4)
     for iteration in range(1, tolerance.FIT_MAX_ITERATIONS + 1):
-        D = X - center[:, None]
-        dist = np.sqrt(np.einsum("ij,ij->j", D, D))
-        r = dist - radius
-        cost = _sumsq(r)
+        np.subtract(X, np.array([[cx], [cy], [cz]]), out=D)
+        np.einsum("ij,ij->j", D, D, out=dist)
+        np.sqrt(dist, out=dist)
+        np.subtract(dist, radius, out=r)
+        np.divide(D, dist, out=D)  # the unit vectors e
+        M = _row_sums(E).tolist()
+        cost = _sumsq_small(r)
         if cost > prev_cost * (1.0 + tolerance.FIT_COST_ROUNDOFF):
             return None
-        D /= dist  # the unit vectors e, in place
-        H[:3, :3] = _gram_columns(D)
-        H[:3, 3] = H[3, :3] = _columns_times(D, ones)
-        if done:
-            return (center, radius), r, H.copy(), iteration - 1
-        g[:3] = _columns_times(D, r)  # g = −Jᵀr
-        g[3] = r.sum()
-        step = _sphere_step(H, g)
+        step = _sphere_step(M)
         if step is None:
             return None
-        size = max(abs(x) for x in step) / scale
-        center = center + np.array(step[:3])
-        radius = radius + step[3]
-        done = size < tolerance.FIT_STEP or (
+        d0, d1, d2, d3 = step
+        size = max(abs(d0), abs(d1), abs(d2), abs(d3)) / scale
+        cx, cy, cz, radius = cx + d0, cy + d1, cz + d2, radius + d3
+        if size < tolerance.FIT_STEP or (
             iteration >= 2
             and size < tolerance.FIT_PREDICTED_STEP
             and size * size / prev_size < tolerance.FIT_STEP
-        )
+        ):
+            # the step δ = (δc, δr) solves JᵀJ δ = −Jᵀr; the residuals move by J δ
+            residuals = r - np.array([d0, d1, d2]) @ D
+            residuals -= d3
+            return (np.array([cx, cy, cz]), radius), residuals, M, iteration
         prev_cost, prev_size = cost, size
     raise NotConvergedError(
         f"sphere fit did not converge in {tolerance.FIT_MAX_ITERATIONS} iterations; check the "
@@ -782,6 +816,13 @@ def fit_sphere(
     points: ArrayLike, *, probe_radius: float = 0.0, material: str = "outside"
 ) -> FitResult:
     """Orthogonal least-squares sphere (Gauss–Newton/LM on |p − c| − r from a Kåsa start).
+
+    One pass builds the centred coordinates (3, N) with a row of ones and |q|²; the
+    products of its rows hold the scatter (degeneracy checks, scale), and the Kåsa start's
+    normal equations (|q|² = 2 q·c + k, r² = k + |c|², exact even for the round-off
+    of the centring); then :func:`_sphere_gauss_newton` (the damped solver as a
+    fallback). The checks and the covariance are decided on 3×3 and 4×4 sums in
+    plain floats where that is certain, with LAPACK only near the limits.
 
     Parameters
     ----------
@@ -795,35 +836,123 @@ def fit_sphere(
     ------
     UnderdeterminedError, DegenerateGeometryError, NotConvergedError, InvalidGeometryError
     """
-    P = _points(points, "sphere")
+    P = _points(points, "sphere", check_finite=False)
     rp = _check_probe(probe_radius, material)
-    c = _centre(P, "sphere")
-    _check_not_collinear(c, "sphere")
-    _check_not_coplanar(c, "sphere")
-    scatter = (c.eigenvectors * c.eigenvalues) @ c.eigenvectors.T
-    center0, radius0 = _algebraic_sphere(c.centred, scatter)
-    weights = np.full(4, 1.0 / c.scale)
-    fast = _sphere_gauss_newton(c.centred, center0, radius0, c.scale)
+    N = len(P)
+    B = np.empty((5, N))
+    X = B[:3]
+    X[...] = P.T
+    with np.errstate(invalid="ignore", over="ignore"):  # non-finite input: checked below
+        centroid = np.add.reduce(X, axis=1) / N  # pairwise summation along each row
+        X -= centroid[:, None]
+        B[3] = 1.0
+        np.einsum("ij,ij->j", X, X, out=B[4])
+        M = _row_sums(B).tolist()
+    if not math.isfinite(sum(map(sum, M))):  # NaN and inf in the points propagate here
+        _points(points, "sphere")  # NaN or infinite input: say so
+        raise InvalidGeometryError("point coordinates are too large to fit (overflow)")
+    sq = (M[0][3], M[1][3], M[2][3])  # Σq: the round-off of the centring
+    S = [[M[i][j] - sq[i] * sq[j] / N for j in range(3)] for i in range(3)]
+    trace = S[0][0] + S[1][1] + S[2][2]
+    scale = math.sqrt(max(trace, 0.0) / N)
+    cx, cy, cz = centroid.tolist()
+    if scale <= tolerance.COINCIDENT_SPREAD * max(1.0, math.sqrt(cx * cx + cy * cy + cz * cz)):
+        raise DegenerateGeometryError(
+            f"all {N} points coincide (spread {scale:.3g} m); a sphere needs points "
+            "spread over the feature: probe at distinct places"
+        )
+    det = (
+        S[0][0] * (S[1][1] * S[2][2] - S[1][2] * S[1][2])
+        - S[0][1] * (S[0][1] * S[2][2] - S[1][2] * S[0][2])
+        + S[0][2] * (S[0][1] * S[1][2] - S[1][1] * S[0][2])
+    )
+    # λ0/λ2 >= det/tr³: above FIT_CERTAIN_SPREAD the points are certainly neither
+    # collinear nor coplanar; nearer the limit the eigenvalues decide, as for every fit.
+    if not det > tolerance.FIT_CERTAIN_SPREAD * trace**3:
+        lam, V = np.linalg.eigh(np.array(S))
+        c = _Centred(centroid, None, np.clip(lam, 0.0, None), V, scale, N)
+        _check_not_collinear(c, "sphere")
+        _check_not_coplanar(c, "sphere")
+    # Kåsa: rows [2q, 1] · (c, k) = |q|², normal equations from the same sums.
+    kasa = [[4.0 * M[i][j] for j in range(3)] + [2.0 * sq[i], 2.0 * M[i][4]] for i in range(3)]
+    kasa.append([2.0 * sq[0], 2.0 * sq[1], 2.0 * sq[2], float(N), M[3][4]])
+    x = _sphere_step(kasa)
+    if x is None:
+        A = np.array(kasa)
+        x = [float(v) for v in np.linalg.solve(A[:, :4], A[:, 4])]
+    center0 = x[:3]
+    r2 = x[3] + x[0] * x[0] + x[1] * x[1] + x[2] * x[2]
+    Q = X.T
+    if r2 > 0:
+        radius0 = math.sqrt(r2)
+    else:
+        radius0 = float(np.mean(np.linalg.norm(Q - np.array(center0), axis=1)))
+    fast = _sphere_gauss_newton(X, center0, radius0, scale)
+    weights = np.full(4, 1.0 / scale)
     if fast is not None:
-        (center, radius), r, H, it = fast
+        (center, radius), r, Hl, it = fast
+        inverse = _sphere_inverse(Hl)
+        H = np.array([row[:4] for row in Hl])
     else:
         (center, radius), r, J, it = _gauss_newton(
-            _sphere_fun(c.centred), _sphere_apply, (center0, radius0), weights, "sphere"
+            _sphere_fun(Q), _sphere_apply, (np.array(center0), radius0), weights, "sphere"
         )
         H = _gram(J)
-    _check_determined(H, weights, "sphere")
-    cov = _covariance(H, _sumsq(r), len(P) - 4, np.eye(4), weights)
+        inverse = None
+    # cond(H) <= tr(H)·tr(H⁻¹): when that bound is far inside the limit the normal
+    # matrix is certainly regular; otherwise its eigenvalues decide.
+    if inverse is None or not (
+        (Hl[0][0] + Hl[1][1] + Hl[2][2] + Hl[3][3]) * inverse[1] < tolerance.FIT_CERTAIN_CONDITION
+    ):
+        _check_determined(H, weights, "sphere")
+    cost = _sumsq_small(r)
+    if inverse is not None and N > 4:
+        cov: Array | None = (cost / (N - 4)) * inverse[0]
+    else:
+        cov = _covariance(H, cost, N - 4, np.eye(4), weights)
     surface = _compensated_radius(radius, rp, material, "sphere")
-    return _result("sphere", Sphere(c.centroid + center, surface), r, cov, it)
+    return FitResult(
+        kind="sphere",
+        feature=Sphere(centroid + center, surface),
+        residuals=r,
+        rms=math.sqrt(cost / N),
+        max_abs_residual=float(np.abs(r).max()),
+        n_points=N,
+        covariance=cov,
+        covariance_parameters=COVARIANCE_PARAMETERS["sphere"],
+        iterations=it,
+    )
 
 
 # --------------------------------------------------------------------------- circle
 
 
 def _kasa_2d(x: Array, y: Array) -> tuple[float, float, float]:
-    A = np.column_stack([2.0 * x, 2.0 * y, np.ones_like(x)])
-    sol = np.linalg.lstsq(A, x * x + y * y, rcond=None)[0]
-    a, b, k = (float(s) for s in sol)
+    """Algebraic (Kåsa) circle of 2D points: rows [2x, 2y, 1]·(a, b, k) = x² + y².
+
+    A start only. Solved from its 3×3 normal equations in plain floats (one product
+    for all the sums; k eliminated, then a 2×2 by Cramer's rule), which is well
+    conditioned on the centred data the fits pass; SVD least squares (``lstsq``, ~60
+    µs a call, 63 calls per cylinder start search) only when the eliminated 2×2 is
+    near singular (points nearly collinear in 2D).
+    """
+    V = np.empty((4, len(x)))
+    V[0], V[1], V[2] = x, y, 1.0
+    np.add(x * x, y * y, out=V[3])
+    (sxx, sxy, sx, sxz), (_, syy, sy, syz), (_, _, n, sz) = (V[:3] @ V.T).tolist()
+    # normal equations [[4sxx, 4sxy, 2sx], [4sxy, 4syy, 2sy], [2sx, 2sy, n]] (a, b, k)
+    # = [2sxz, 2syz, sz]; eliminate k = (sz − 2 sx a − 2 sy b)/n
+    b00, b01, b11 = 4.0 * (sxx - sx * sx / n), 4.0 * (sxy - sx * sy / n), 4.0 * (syy - sy * sy / n)
+    h0, h1 = 2.0 * (sxz - sx * sz / n), 2.0 * (syz - sy * sz / n)
+    det = b00 * b11 - b01 * b01
+    if b00 > 0.0 and det > tolerance.FIT_CERTAIN_SPREAD * (b00 + b11) ** 2:
+        a = (b11 * h0 - b01 * h1) / det
+        b = (b00 * h1 - b01 * h0) / det
+        k = (sz - 2.0 * sx * a - 2.0 * sy * b) / n
+    else:
+        A = np.column_stack([2.0 * x, 2.0 * y, np.ones_like(x)])
+        sol = np.linalg.lstsq(A, V[3], rcond=None)[0]
+        a, b, k = (float(s) for s in sol)
     r2 = k + a * a + b * b
     radius = np.sqrt(r2) if r2 > 0 else float(np.mean(np.hypot(x - a, y - b)))
     return a, b, float(radius)
@@ -863,6 +992,96 @@ def _circle_apply(state: tuple[Array, Array, float], step: Array) -> tuple[Array
     u, v = perpendicular_basis(n)
     n2 = n + step[3] * u + step[4] * v
     return center + step[:3], n2 / np.linalg.norm(n2), radius + float(step[5])
+
+
+def _circle_gauss_newton(
+    X: Array, center: Array, n: Array, radius: float, weights: Array
+) -> tuple[tuple[Array, Array, float], Array, Array, tuple[Array, Array], int] | None:
+    """Plain Gauss–Newton for the circle, one pass over the points per iteration.
+
+    The same residuals, Jacobian, parametrisation and stopping rules as
+    :func:`_gauss_newton` with :func:`_circle_fun` (which stays the damped fallback),
+    but laid out for few numpy calls: ``X`` (3, N) holds the centred coordinates as
+    contiguous rows, and each pass fills a (7, 2N) buffer whose columns are the 2N
+    residual rows (N heights above the plane, N in-plane distances ρ − r) and whose
+    rows are the 6 Jacobian entries and the residual, so one product gives JᵀJ and
+    Jᵀr. As for the sphere, the final residuals are those of the last pass moved by
+    the last step to first order, and JᵀJ is that of the last pass, returned with the
+    basis (u, v) its tilt columns refer to. None when a step does not lower the cost.
+    """
+    N = X.shape[1]
+    F = np.empty((7, 2 * N))
+    F[5, :N] = 0.0
+    F[5, N:] = -1.0
+    H_part, R_part = F[:, :N], F[:, N:]
+    D = np.empty((3, N))
+    W = np.empty((3, N))
+    rho = np.empty(N)
+    t = np.empty(N)
+    s = 1.0 / weights  # columns in relative units
+    ss = np.outer(s, s)
+    cost_prev = np.inf
+    prev_size = 1.0  # as _gauss_newton: the first prediction assumes quadratic convergence
+    for iteration in range(1, tolerance.FIT_MAX_ITERATIONS + 1):
+        u, v = perpendicular_basis(n)
+        np.subtract(X, center[:, None], out=D)
+        np.matmul(np.array([n, u, v]), D, out=W)  # h, D·u, D·v
+        H_part[6] = W[0]  # h
+        H_part[3:5] = W[1:3]  # d h / d tilt
+        H_part[:3] = -n[:, None]
+        np.multiply(n[:, None], H_part[6], out=W)
+        np.subtract(D, W, out=W)  # in-plane part of q − c
+        np.einsum("ij,ij->j", W, W, out=rho)
+        np.sqrt(rho, out=rho)
+        np.divide(W, rho, out=R_part[:3])
+        np.negative(R_part[:3], out=R_part[:3])  # d ρ / d c = −e
+        np.divide(H_part[6], rho, out=t)
+        np.negative(t, out=t)
+        np.multiply(H_part[3:5], t, out=R_part[3:5])  # d ρ / d tilt = −h (q − c)·u / ρ
+        np.subtract(rho, radius, out=R_part[6])
+        r = F[6]
+        cost = float(r @ r) if 2 * N <= _WIDE_BLOCK else _sumsq(r)
+        if cost > cost_prev * (1.0 + tolerance.FIT_COST_ROUNDOFF):
+            return None
+        G = F[:6] @ F.T if 2 * N <= _WIDE_BLOCK else _rows_of(F)
+        H = G[:, :6]
+        try:
+            z = np.linalg.solve(H * ss, -(G[:, 6] * s))
+        except np.linalg.LinAlgError:
+            return None
+        step = z * s
+        if not np.all(np.isfinite(step)):
+            return None
+        size = float(np.max(np.abs(z)))
+        decrease = cost_prev - cost
+        center = center + step[:3]
+        n2 = n + step[3] * u + step[4] * v
+        n = n2 / math.sqrt(float(n2 @ n2))
+        radius = radius + float(step[5])
+        if (
+            size < tolerance.FIT_STEP
+            or (size < tolerance.FIT_STAGNATION_STEP and decrease <= 1e-12 * cost)
+            or (
+                size < tolerance.FIT_PREDICTED_STEP and size * size / prev_size < tolerance.FIT_STEP
+            )
+        ):
+            # the residuals move by J·step (second order: below 1e-22 of the scale)
+            r_new = r + step @ F[:6]
+            return (center, n, radius), r_new, H.copy(), (u, v), iteration
+        cost_prev, prev_size = cost, size
+    raise NotConvergedError(
+        f"circle fit did not converge in {tolerance.FIT_MAX_ITERATIONS} iterations; "
+        "check the points belong to one circle and are not far off it"
+    )
+
+
+def _rows_of(F: Array) -> Array:
+    """F[:6] @ Fᵀ (6, 7) for wide F (7, M), by blocks of columns (see ``_WIDE_BLOCK``)."""
+    out = np.zeros((6, len(F)))
+    for i in range(0, F.shape[1], _WIDE_BLOCK):
+        blk = F[:, i : i + _WIDE_BLOCK]
+        out += blk[:6] @ blk.T
+    return out
 
 
 def fit_circle(
@@ -908,14 +1127,18 @@ def fit_circle(
     a, b, radius0 = _kasa_2d(L[:, 0], L[:, 1])
     start = (a * u0 + b * v0, n0, radius0)
     weights = np.array([1.0 / c.scale] * 3 + [1.0, 1.0, 1.0 / c.scale])
-    (center, n, radius), r, J, it = _gauss_newton(
-        _circle_fun(c.centred), _circle_apply, start, weights, "circle"
-    )
-    H = _gram(J)
+    fast = _circle_gauss_newton(np.ascontiguousarray(c.centred.T), *start, weights)
+    if fast is not None:
+        (center, n, radius), r, H, (u, v), it = fast
+    else:
+        (center, n, radius), r, J, it = _gauss_newton(
+            _circle_fun(c.centred), _circle_apply, start, weights, "circle"
+        )
+        H = _gram(J)
+        u, v = perpendicular_basis(n)
     _check_determined(H, weights, "circle")
     N = len(P)
     residuals = np.hypot(r[:N], r[N:])
-    u, v = perpendicular_basis(n)
     G = np.zeros((7, 6))
     G[:3, :3] = np.eye(3)
     G[3:6, 3], G[3:6, 4] = u, v
@@ -969,6 +1192,10 @@ def _fibonacci_hemisphere(n: int) -> Array:
 #: Candidate axis directions tried for a cylinder's start besides the three PCA axes.
 _CYLINDER_DIRECTIONS = _fibonacci_hemisphere(60)
 
+#: ... and their perpendicular bases (``perpendicular_basis``), as rows.
+_CYLINDER_U = np.array([perpendicular_basis(a)[0] for a in _CYLINDER_DIRECTIONS])
+_CYLINDER_V = np.array([perpendicular_basis(a)[1] for a in _CYLINDER_DIRECTIONS])
+
 #: Starts refined by Gauss-Newton (the best by the cost of their projected 2D circle).
 _CYLINDER_STARTS = 4
 
@@ -1001,30 +1228,141 @@ def _cylinder_starts(c: _Centred) -> list[tuple[Array, tuple[float, float, float
     stride = max(1, len(c.centred) // _CYLINDER_SCORE_POINTS)
     Qs = c.centred[::stride]
     directions = np.vstack([c.eigenvectors.T, _CYLINDER_DIRECTIONS])
-    scored = []
+    pca = [perpendicular_basis(a) for a in c.eigenvectors.T]
+    U = np.vstack([np.array([u for u, _ in pca]), _CYLINDER_U])
+    V = np.vstack([np.array([v for _, v in pca]), _CYLINDER_V])
     with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
-        for a in directions:
-            u, v = perpendicular_basis(a)
-            x, y = Qs @ u, Qs @ v
-            xa, xb, radius = _kasa_2d(x, y)
-            if not np.isfinite(radius) or radius > 1e6 * c.scale:
-                continue
-            cost = float(np.sum((np.hypot(x - xa, y - xb) - radius) ** 2))
-            if np.isfinite(cost):
-                scored.append((cost, a))
-    scored.sort(key=lambda item: item[0])
-    chosen: list[Array] = []
+        # every direction at once: row j holds the points projected across direction j
+        # (rows, so that every reduction runs over contiguous values; ``np.hypot`` is
+        # avoided: 18 ns a value against ~3 for the square root of the squares)
+        XY = np.vstack([U, V]) @ np.ascontiguousarray(Qs.T)
+        X, Y = XY[: len(U)], XY[len(U) :]
+        xa, xb, radius = _kasa_2d_rows(X, Y)
+        dx, dy = X - xa[:, None], Y - xb[:, None]
+        dx *= dx
+        dy *= dy
+        dx += dy
+        np.sqrt(dx, out=dx)
+        dx -= radius[:, None]
+        cost = np.einsum("ij,ij->i", dx, dx)
+        keep = np.isfinite(radius) & (radius <= 1e6 * c.scale) & np.isfinite(cost)
+    order = [int(j) for j in np.flatnonzero(keep)[np.argsort(cost[keep], kind="stable")]]
+    chosen: list[int] = []
     wanted = _CYLINDER_STARTS_FEW if c.n <= _CYLINDER_FEW_POINTS else _CYLINDER_STARTS
-    for _, a in scored:
-        if all(abs(float(a @ b)) < 0.985 for b in chosen):
-            chosen.append(a)
+    for j in order:
+        if all(abs(float(directions[j] @ directions[i])) < 0.985 for i in chosen):
+            chosen.append(j)
         if len(chosen) == wanted:
             break
-    out = []
-    for a in chosen:
+    return [(directions[j], (float(xa[j]), float(xb[j]), float(radius[j]))) for j in chosen]
+
+
+def _kasa_2d_rows(X: Array, Y: Array) -> tuple[Array, Array, Array]:
+    """:func:`_kasa_2d` of each row pair (X[j], Y[j]), vectorised over rows.
+
+    The same normal equations and elimination; the rows whose 2×2 is near singular
+    are solved one by one by :func:`_kasa_2d` (its SVD fallback).
+    """
+    n = float(X.shape[1])
+    Z = X * X + Y * Y
+    sx, sy, sz = X.sum(axis=1), Y.sum(axis=1), Z.sum(axis=1)
+    sxx, sxy, syy = (np.einsum("ij,ij->i", A, B) for A, B in ((X, X), (X, Y), (Y, Y)))
+    sxz, syz = np.einsum("ij,ij->i", X, Z), np.einsum("ij,ij->i", Y, Z)
+    b00, b01, b11 = 4.0 * (sxx - sx * sx / n), 4.0 * (sxy - sx * sy / n), 4.0 * (syy - sy * sy / n)
+    h0, h1 = 2.0 * (sxz - sx * sz / n), 2.0 * (syz - sy * sz / n)
+    det = b00 * b11 - b01 * b01
+    a = (b11 * h0 - b01 * h1) / det
+    b = (b00 * h1 - b01 * h0) / det
+    r2 = (sz - 2.0 * sx * a - 2.0 * sy * b) / n + a * a + b * b
+    radius = np.sqrt(r2)
+    direct = (b00 > 0.0) & (det > tolerance.FIT_CERTAIN_SPREAD * (b00 + b11) ** 2) & (r2 > 0)
+    for j in np.flatnonzero(~direct):
+        a[j], b[j], radius[j] = _kasa_2d(X[j], Y[j])
+    return a, b, radius
+
+
+def _cylinder_gauss_newton(
+    X: Array, state: tuple[Array, Array, float], weights: Array
+) -> tuple[tuple[Array, Array, float], Array, Array, tuple[Array, Array], int] | None:
+    """Plain Gauss–Newton for the cylinder, one pass over the points per iteration.
+
+    The residuals, Jacobian, parametrisation (:func:`_cylinder_fun`,
+    :func:`_cylinder_apply`) and stopping rules of :func:`_gauss_newton`, laid out as
+    for the circle: ``X`` (3, N) centred coordinates as contiguous rows, a (6, N)
+    buffer of the 5 Jacobian rows and the residuals, one product for JᵀJ and Jᵀr;
+    the final residuals moved by the last step to first order; JᵀJ of the last pass
+    returned with the basis (u, v) its columns refer to. None when a step does not
+    lower the cost or cannot be solved (the caller then runs the damped solver).
+    """
+    x0, a, radius = state
+    N = X.shape[1]
+    F = np.empty((6, N))
+    F[4] = -1.0
+    D = np.empty((3, N))
+    L = np.empty((3, N))
+    rho = np.empty(N)
+    s = 1.0 / weights
+    ss = np.outer(s, s)
+    cost_prev = np.inf
+    prev_size = 1.0  # as _gauss_newton
+    wide = N > _WIDE_BLOCK
+    for iteration in range(1, tolerance.FIT_MAX_ITERATIONS + 1):
         u, v = perpendicular_basis(a)
-        out.append((a, _kasa_2d(Qs @ u, Qs @ v)))
-    return out
+        np.subtract(X, x0[:, None], out=D)
+        np.matmul(np.array([u, v, a]), D, out=L)  # (q − x0)·u, ·v, ·a
+        np.einsum("ij,ij->j", L[:2], L[:2], out=rho)
+        np.sqrt(rho, out=rho)
+        np.negative(rho, out=rho)
+        np.divide(L[:2], rho, out=F[:2])  # d ρ / d shift = −(q − x0)·u / ρ
+        np.multiply(F[:2], L[2], out=F[2:4])  # d ρ / d tilt = (q − x0)·a · d ρ / d shift
+        np.negative(rho, out=rho)
+        np.subtract(rho, radius, out=F[5])
+        r = F[5]
+        cost = _sumsq(r) if wide else float(r @ r)
+        if not cost <= cost_prev * (1.0 + tolerance.FIT_COST_ROUNDOFF):
+            return None
+        if wide:
+            G = np.zeros((5, 6))
+            for i in range(0, N, _WIDE_BLOCK):
+                blk = F[:, i : i + _WIDE_BLOCK]
+                G += blk[:5] @ blk.T
+        else:
+            G = F[:5] @ F.T
+        H = G[:, :5]
+        try:
+            z = np.linalg.solve(H * ss, -(G[:, 5] * s))
+        except np.linalg.LinAlgError:
+            return None
+        if not np.all(np.isfinite(z)):
+            return None
+        step = z * s
+        size = float(np.max(np.abs(z)))
+        decrease = cost_prev - cost
+        x0, a, radius = _cylinder_apply((x0, a, radius), step)
+        if (
+            size < tolerance.FIT_STEP
+            or (size < tolerance.FIT_STAGNATION_STEP and decrease <= 1e-12 * cost)
+            or (
+                size < tolerance.FIT_PREDICTED_STEP and size * size / prev_size < tolerance.FIT_STEP
+            )
+        ):
+            return (x0, a, radius), r + step @ F[:5], H.copy(), (u, v), iteration
+        cost_prev, prev_size = cost, size
+    raise NotConvergedError(
+        f"cylinder fit did not converge in {tolerance.FIT_MAX_ITERATIONS} iterations; "
+        "check the points belong to one cylinder and are not far off it"
+    )
+
+
+def _refine_cylinder(
+    X: Array, Q: Array, state: tuple[Array, Array, float], weights: Array
+) -> tuple[tuple[Array, Array, float], Array, Array, tuple[Array, Array], int]:
+    """The one-pass Gauss–Newton from ``state``; the damped solver where it gives up."""
+    fast = _cylinder_gauss_newton(X, state, weights)
+    if fast is not None:
+        return fast
+    state, r, J, it = _gauss_newton(_cylinder_fun(Q), _cylinder_apply, state, weights, "cylinder")
+    return state, r, _gram(J), perpendicular_basis(state[1]), it
 
 
 def fit_cylinder(
@@ -1068,27 +1406,28 @@ def fit_cylinder(
     # The starts compete on a subsample (all points when there are few); the winners
     # are then refined on all points, best first, until one converges.
     stride = max(1, c.n // _CYLINDER_SELECT_POINTS)
-    sample_fun = _cylinder_fun(c.centred[::stride])
+    Qs = c.centred[::stride]
+    Xs = np.ascontiguousarray(Qs.T)
     candidates: list[tuple[float, Any]] = []
     errors: list[Exception] = []
     for a0, (xa, xb, radius0) in _cylinder_starts(c):
         u0, v0 = perpendicular_basis(a0)
         start = (xa * u0 + xb * v0, a0, radius0)
         try:
-            state, r, J, it = _gauss_newton(sample_fun, _cylinder_apply, start, weights, "cylinder")
+            refined = _refine_cylinder(Xs, Qs, start, weights)
         except (NotConvergedError, DegenerateGeometryError, np.linalg.LinAlgError) as exc:
             errors.append(exc)
             continue
-        candidates.append((_sumsq(r), (state, r, J, it)))
+        candidates.append((_sumsq(refined[1]), refined))
     candidates.sort(key=lambda item: item[0])
     best: tuple[float, Any] | None = None
     if stride == 1:
         best = candidates[0] if candidates else None
     else:
-        fun = _cylinder_fun(c.centred)
+        X = np.ascontiguousarray(c.centred.T)
         for _, (state, *_rest) in candidates:
             try:
-                best = (0.0, _gauss_newton(fun, _cylinder_apply, state, weights, "cylinder"))
+                best = (0.0, _refine_cylinder(X, c.centred, state, weights))
                 break
             except (NotConvergedError, DegenerateGeometryError, np.linalg.LinAlgError) as exc:
                 errors.append(exc)
@@ -1098,12 +1437,10 @@ def fit_cylinder(
         raise DegenerateGeometryError(
             "the points do not determine a cylinder; probe more points around and along it"
         )
-    (x0, a, radius), r, J, it = best[1]
-    H = _gram(J)
+    (x0, a, radius), r, H, (u, v), it = best[1]
     _check_determined(H, weights, "cylinder")
-    # G maps the minimal parameters (in the basis the Jacobian was built in) to the
-    # canonical (point, direction, radius); a flip of the direction flips its rows.
-    u, v = perpendicular_basis(a)
+    # G maps the minimal parameters (in the basis (u, v) the Jacobian was built in) to
+    # the canonical (point, direction, radius); a flip of the direction flips its rows.
     G = np.zeros((7, 5))
     G[:3, 0], G[:3, 1] = u, v
     G[:3, 2] = -(x0 @ u) * a

@@ -196,3 +196,24 @@ SAT_PARALLEL = 1e-12
 #: A direction whose norm is within this of 1 is a unit vector to round-off and is kept
 #: as given (normalising it again would change its last bits on every round trip).
 UNIT_ROUNDOFF = 1e-15
+
+#: A covariance passed with a measured feature is refused as not symmetric when
+#: max |C − Cᵀ| exceeds this times its largest entry (serialised matrices round-trip
+#: far below it; a transposed or mistyped entry does not).
+COVARIANCE_SYMMETRY = 1e-9
+
+#: Central-difference step (relative: metres for lengths, 1 for unit vectors, scaled by
+#: max(1, |value|)) of the numeric reference for the derivatives of the C1 intersection
+#: points (``register._intersection_jacobian_numeric``, which checks the analytic ones):
+#: truncation ~ step² ≈ 1e-12, round-off ~ eps/step ≈ 2e-10 relative.
+INTERSECTION_DIFFERENCE_STEP = 1e-6
+
+#: A fit's degeneracy is certain to be absent, without an eigen-decomposition, when a
+#: cheap bound clears the limit by a factor 1e3: λ0/λ2 >= det(S)/tr(S)³ above this
+#: (the FIT_DEGENERATE_RATIO² limit is 1e-14; the determinant's own round-off,
+#: ~1e-15·tr³, stays far below it) ...
+FIT_CERTAIN_SPREAD = 1e-11
+
+#: ... or cond(H) <= tr(H)·tr(H⁻¹) below this (the limit is 1/FIT_DEGENERATE_RATIO² =
+#: 1e14). Between a bound and its limit the eigenvalues decide, exactly as before.
+FIT_CERTAIN_CONDITION = 1e11

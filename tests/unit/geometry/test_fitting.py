@@ -152,6 +152,53 @@ def test_sphere_coplanar_points_are_degenerate() -> None:
         fit_sphere(_sphere_cap(3, 90, [0, 0, 0], 1))
 
 
+def test_sphere_fast_path_refusals() -> None:
+    """The one-pass sphere checks NaN, inf, overflow, coincident and collinear points."""
+    P = _sphere_cap(50, 40, [0, 0, 0], 0.02)
+    for bad in (np.nan, np.inf, -np.inf):
+        Q = P.copy()
+        Q[7, 1] = bad
+        with pytest.raises(InvalidGeometryError, match="NaN or infinite"):
+            fit_sphere(Q)
+    with pytest.raises(InvalidGeometryError, match="too large"):
+        fit_sphere(P * 1e160)
+    with pytest.raises(DegenerateGeometryError, match="coincide"):
+        fit_sphere(np.tile([1.0, 2.0, 3.0], (6, 1)))
+    with pytest.raises(DegenerateGeometryError, match="collinear"):
+        fit_sphere(np.outer(np.linspace(0, 1, 8), [1.0, 2.0, 3.0]))
+
+
+def test_sphere_fast_path_agrees_with_the_damped_solver(monkeypatch) -> None:
+    """Residuals (moved by the last step to first order) equal the true distances, the
+    float 4×4 inverse gives the generic covariance, the damped fallback (forced)
+    lands on the same sphere, and so do the eigenvalue checks (forced)."""
+    import rworld.geometry.fitting as fitting
+
+    rng = np.random.default_rng(RNG_SEED)
+    P = _sphere_cap(400, 30, [0.3, -0.2, 0.5], 0.025)
+    P += rng.normal(0, 1e-5, P.shape)
+    fast = fit_sphere(P)
+    np.testing.assert_allclose(fast.residuals, fast.feature.signed_distance(P), rtol=0, atol=1e-15)
+    monkeypatch.setattr(fitting, "_sphere_gauss_newton", lambda *args: None)
+    slow = fit_sphere(P)
+    monkeypatch.undo()
+    np.testing.assert_allclose(slow.feature.center, fast.feature.center, rtol=0, atol=1e-13)
+    assert slow.feature.radius == pytest.approx(fast.feature.radius, abs=1e-13)
+    np.testing.assert_allclose(slow.covariance, fast.covariance, rtol=1e-6)
+    assert fast.rms == pytest.approx(slow.rms, rel=1e-12)
+    assert fast.max_abs_residual == pytest.approx(np.max(np.abs(slow.residuals)), rel=1e-9)
+    # the eigenvalue routes (taken near the limits) decide the same on this cap
+    from rworld.geometry import tolerance
+
+    monkeypatch.setattr(tolerance, "FIT_CERTAIN_SPREAD", np.inf)
+    monkeypatch.setattr(tolerance, "FIT_CERTAIN_CONDITION", 0.0)
+    checked = fit_sphere(P)
+    np.testing.assert_array_equal(checked.feature.center, fast.feature.center)
+    with pytest.raises(DegenerateGeometryError, match="coplanar"):
+        a = np.linspace(0, 2 * np.pi, 10, endpoint=False)
+        fit_sphere(np.column_stack([np.cos(a), np.sin(a), np.zeros(10)]))
+
+
 def test_circle_on_a_60_degree_arc_far_away() -> None:
     n = np.array([0.3, -0.4, 0.5])
     n /= np.linalg.norm(n)
@@ -167,6 +214,29 @@ def test_circle_on_a_60_degree_arc_far_away() -> None:
     assert fit_circle(P, probe_radius=0.001, material="inside").feature.radius == pytest.approx(
         0.041
     )
+
+
+def test_circle_fast_path_agrees_with_the_damped_solver(monkeypatch) -> None:
+    """The one-pass circle Gauss–Newton and the damped generic solver (forced) give the
+    same circle and covariance; the residuals are the true distances in space."""
+    import rworld.geometry.fitting as fitting
+
+    rng = np.random.default_rng(RNG_SEED)
+    n = np.array([0.3, -0.4, 0.5]) / np.linalg.norm([0.3, -0.4, 0.5])
+    u, v = perpendicular_basis(n)
+    a = rng.uniform(0, np.pi / 3, 500)
+    center = np.array([1.0, 2.0, 3.0])
+    P = center + 0.02 * (np.outer(np.cos(a), u) + np.outer(np.sin(a), v))
+    P += rng.normal(0, 1e-5, P.shape)
+    fast = fit_circle(P)
+    np.testing.assert_allclose(fast.residuals, fast.feature.distance(P), rtol=0, atol=1e-15)
+    monkeypatch.setattr(fitting, "_circle_gauss_newton", lambda *args: None)
+    slow = fit_circle(P)
+    np.testing.assert_allclose(slow.feature.center, fast.feature.center, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(slow.feature.normal, fast.feature.normal, rtol=0, atol=1e-11)
+    assert slow.feature.radius == pytest.approx(fast.feature.radius, abs=1e-12)
+    np.testing.assert_allclose(slow.covariance, fast.covariance, rtol=1e-6, atol=1e-24)
+    assert fast.rms == pytest.approx(slow.rms, rel=1e-10)
 
 
 def test_circle_degenerate() -> None:
@@ -281,3 +351,78 @@ def test_covariance_matches_monte_carlo(kind: str) -> None:
     np.testing.assert_allclose(
         np.sqrt(np.diag(predicted)), np.sqrt(np.diag(empirical)), rtol=0.25, atol=1e-12
     )
+
+
+def test_cylinder_start_search_vectorised_equals_one_direction_at_a_time() -> None:
+    """The batched start scoring picks the directions (and circles) the plain loop over
+    directions does: scalar Kåsa fit and cost Σ(ρ − r)² per direction."""
+    import rworld.geometry.fitting as fitting
+
+    def reference(c):
+        stride = max(1, len(c.centred) // fitting._CYLINDER_SCORE_POINTS)
+        Qs = c.centred[::stride]
+        scored = []
+        for a in np.vstack([c.eigenvectors.T, fitting._CYLINDER_DIRECTIONS]):
+            u, v = perpendicular_basis(a)
+            x, y = Qs @ u, Qs @ v
+            xa, xb, radius = fitting._kasa_2d(x, y)
+            if np.isfinite(radius) and radius <= 1e6 * c.scale:
+                scored.append((float(np.sum((np.hypot(x - xa, y - xb) - radius) ** 2)), a))
+        scored.sort(key=lambda item: item[0])
+        chosen = []
+        wanted = (
+            fitting._CYLINDER_STARTS_FEW
+            if c.n <= fitting._CYLINDER_FEW_POINTS
+            else fitting._CYLINDER_STARTS
+        )
+        for _, a in scored:
+            if all(abs(float(a @ b)) < 0.985 for b in chosen):
+                chosen.append(a)
+            if len(chosen) == wanted:
+                break
+        return chosen
+
+    rng = np.random.default_rng(RNG_SEED)
+    for n in (6, 8, 15, 100, 1000):
+        d = rng.normal(size=3)
+        d /= np.linalg.norm(d)
+        u, v = perpendicular_basis(d)
+        a = rng.uniform(0, rng.uniform(0.5, 2 * np.pi), n)
+        z = rng.uniform(-0.05, 0.05, n)
+        P = (
+            rng.normal(size=3)
+            + np.outer(z, d)
+            + 0.02 * (np.outer(np.cos(a), u) + np.outer(np.sin(a), v))
+        )
+        c = fitting._centre(P, "cylinder")
+        got = fitting._cylinder_starts(c)
+        expected = reference(c)
+        assert len(got) == len(expected)
+        for (axis, _), want in zip(got, expected, strict=True):
+            np.testing.assert_array_equal(axis, want)
+
+
+@pytest.mark.parametrize("n", [300, 9000])
+def test_cylinder_fast_path_agrees_with_the_damped_solver(monkeypatch, n: int) -> None:
+    """One-pass Gauss–Newton against the damped generic solver (forced), on all points
+    and (9,000 points) on a subsample first; residuals are the true distances."""
+    import rworld.geometry.fitting as fitting
+
+    rng = np.random.default_rng(RNG_SEED + n)
+    d = np.array([1.0, 2.0, 2.0]) / 3.0
+    u, v = perpendicular_basis(d)
+    a = rng.uniform(0, np.pi / 2, n)
+    z = rng.uniform(-0.05, 0.05, n)
+    r = 0.02 + rng.normal(0, 1e-5, n)
+    P = np.array([5.0, -3.0, 2.0]) + np.outer(z, d)
+    P += r[:, None] * (np.outer(np.cos(a), u) + np.outer(np.sin(a), v))
+    fast = fit_cylinder(P)
+    axis = fast.feature
+    q = P - axis.point
+    dist = np.linalg.norm(q - np.outer(q @ axis.direction, axis.direction), axis=1)
+    np.testing.assert_allclose(fast.residuals, dist - axis.radius, rtol=0, atol=1e-15)
+    monkeypatch.setattr(fitting, "_cylinder_gauss_newton", lambda *args: None)
+    slow = fit_cylinder(P).feature
+    np.testing.assert_allclose(slow.direction, axis.direction, rtol=0, atol=1e-11)
+    np.testing.assert_allclose(slow.point, axis.point, rtol=0, atol=1e-12)
+    assert slow.radius == pytest.approx(axis.radius, abs=1e-12)
