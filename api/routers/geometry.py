@@ -116,7 +116,7 @@ def points_from_bytes(raw: bytes) -> np.ndarray:
     summary="T_world_object from nominal and measured feature pairs (C1 / C2)",
 )
 def register(body: RegisterRequest) -> Response:
-    pairs = pairs_from_dicts([p.model_dump() for p in body.pairs])
+    pairs = pairs_from_dicts([p.model_dump(exclude_none=True) for p in body.pairs])
     result = register_features(pairs, oriented=body.oriented, method=body.method)
     return _json(result.to_dict())
 

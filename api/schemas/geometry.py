@@ -54,6 +54,12 @@ class FeaturePair(Strict):
     kind: Literal["plane", "line", "point"]
     nominal: dict[str, Any] = Field(description="Canonical geometry in the object frame.")
     measured: dict[str, Any] = Field(description="Canonical geometry in the world frame.")
+    covariance: list[list[FiniteFloat]] | None = Field(
+        default=None,
+        description="The measured feature's parameter covariance (as /geometry/fit returns "
+        "it): propagated into the pose's. Without it for every pair, the pose covariance is "
+        "estimated from the registration residuals.",
+    )
 
 
 class RegisterRequest(Strict):

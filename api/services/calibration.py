@@ -207,10 +207,13 @@ def calibrate(
             if latest.flags and not accept_flagged:
                 flagged.append(f"{name} (measurement {latest.id}: {'; '.join(latest.flags)})")
             used[name] = latest.id
+            # The measured feature's own fit covariance travels into the pose's.
+            covariance = None if latest.covariance is None else np.array(latest.covariance)
             pairs.append(
                 (
                     feature_from_dict(feature.kind, feature.nominal),
                     feature_from_dict(feature.kind, latest.measured),
+                    covariance,
                 )
             )
         _refuse(node, foreign, unusable, missing, flagged)
@@ -261,6 +264,7 @@ def calibrate(
             "covariance": None
             if registration.covariance is None
             else registration.covariance.tolist(),
+            "covariance_source": getattr(registration, "covariance_source", None),
             "measurements": used,
             "applied": apply,
             "calibration": record_id,

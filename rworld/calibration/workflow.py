@@ -11,9 +11,8 @@ from __future__ import annotations
 from collections.abc import Sequence
 from dataclasses import dataclass
 
-from rworld.calibration.register import Registration, register_features
+from rworld.calibration.register import FeaturePair, Registration, register_features
 from rworld.errors import InputError, RworldError
-from rworld.geometry.features import Feature
 from rworld.geometry.fitting import FitResult, fit_feature
 from rworld.geometry.transforms import Array, as_pose, invert
 
@@ -89,7 +88,7 @@ class Correction:
 def correct_node(
     T_world_parent: Array,
     T_parent_node: Array,
-    pairs: Sequence[tuple[Feature, Feature]],
+    pairs: Sequence[FeaturePair],
     oriented: bool = True,
     method: str = "orthogonal",
 ) -> Correction:

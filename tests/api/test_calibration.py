@@ -95,6 +95,8 @@ def test_calibrate_preview_then_apply_moves_the_node_and_its_children(client, ce
         np.array(body["correction"]["matrix"]), invert(NOMINAL) @ measured, atol=1e-12
     )
     assert body["applied"] is False and body["calibration"] is None
+    # The pose's 6×6 covariance comes from the measured features' own fit covariances.
+    assert np.shape(body["covariance"]) == (6, 6) and body["covariance_source"] == "features"
     assert set(body["residuals"]) == set(FACES)
     assert snapshot(client, cell) == before  # a preview changes nothing
 
