@@ -15,7 +15,7 @@ from api import errors
 from api.fastpath import PoseLookupFastPath
 from api.limits import BodySizeLimit
 from api.persistence import db
-from api.routers import calibration, devices, geometry, health, nodes, worlds
+from api.routers import calibration, devices, geometry, health, history, nodes, worlds
 from api.services import demo
 from api.services.store import ChangeProbe, TreeCache
 from api.settings import Settings
@@ -63,7 +63,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
             demo.seed_if_empty(session, app.state.tree_cache)
     errors.install(app)
     routers = [health.router, worlds.router, nodes.router, nodes.lookups, devices.router]
-    for router in (*routers, calibration.router, geometry.router):
+    for router in (*routers, calibration.router, history.router, geometry.router):
         app.include_router(router, prefix=API_PREFIX)
     app.mount("/viewer", StaticFiles(directory=VIEWER, html=True), name="viewer")
     # Outermost last: CORS (and later authentication) must wrap the lookup fast path.

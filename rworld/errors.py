@@ -6,6 +6,7 @@ right. ``api/errors.py`` maps the tree to HTTP once::
 
     RworldError
     ├── NotFoundError                        404  unknown world, node, feature
+    ├── FutureEventError                     400  a change feed resumed from an unseen id
     ├── ConflictError                        409
     │   ├── DuplicateNameError                    a name already taken
     │   ├── AffixmentCycleError                   an attach that would close a loop
@@ -42,6 +43,11 @@ class RworldError(Exception):
 class NotFoundError(RworldError):
     code = "not_found"
     title = "Not found"
+
+
+class FutureEventError(RworldError):
+    code = "future_event"
+    title = "Event not reached"
 
 
 class ConflictError(RworldError):

@@ -241,3 +241,47 @@ def log_changes(
             for name, state in states
         ],
     )
+
+
+def states_at(session: Session, world_id: int, revision: int) -> list[tuple[str, dict[str, Any]]]:
+    """Every node's logged state as the world stood at ``revision`` (deleted ones left out)."""
+    latest = (
+        select(func.max(ChangeRow.id).label("id"))
+        .where(ChangeRow.world_id == world_id, ChangeRow.revision <= revision)
+        .group_by(ChangeRow.node_name)
+        .subquery()
+    )
+    rows = session.execute(
+        select(ChangeRow.node_name, ChangeRow.state).join(latest, latest.c.id == ChangeRow.id)
+    ).all()
+    return [(name, state) for name, state in rows if state is not None]
+
+
+def changes_after(
+    session: Session, world_id: int, after_id: int, limit: int = 500
+) -> list[dict[str, Any]]:
+    """The change log after event ``after_id``, oldest first."""
+    rows = session.execute(
+        select(
+            ChangeRow.id,
+            ChangeRow.revision,
+            ChangeRow.node_name,
+            ChangeRow.action,
+            ChangeRow.reason,
+            ChangeRow.created_at,
+        )
+        .where(ChangeRow.world_id == world_id, ChangeRow.id > after_id)
+        .order_by(ChangeRow.id)
+        .limit(limit)
+    ).all()
+    return [
+        {"id": r[0], "revision": r[1], "node": r[2], "action": r[3], "reason": r[4], "at": r[5]}
+        for r in rows
+    ]
+
+
+def last_change_id(session: Session, world_id: int) -> int:
+    found = session.execute(
+        select(func.max(ChangeRow.id)).where(ChangeRow.world_id == world_id)
+    ).scalar_one_or_none()
+    return int(found or 0)

@@ -1,0 +1,72 @@
+"""The world as it stood at an earlier revision, and the change feed."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+from sqlalchemy.orm import Session
+
+from api.persistence import repository as repo
+from api.schemas.common import pose_out
+from api.services.worlds import as_utc
+from rworld.errors import FutureEventError, NotFoundError
+from rworld.model.nodes import Affixment, NodeKind
+from rworld.model.tree import Node, WorldTree
+
+
+def tree_at(session: Session, world: str, revision: int) -> WorldTree:
+    """The tree of ``world`` as it stood at ``revision``, rebuilt from the change log.
+
+    Raises
+    ------
+    NotFoundError
+        If the world has not reached that revision.
+    """
+    record = repo.find_world(session, world)
+    if revision < 0 or revision > record.revision:
+        raise NotFoundError(f"world {world!r} has revisions 0 to {record.revision}, not {revision}")
+    nodes = [
+        Node(
+            name=name,
+            kind=NodeKind(state["kind"]),
+            parent=state["parent"],
+            affixment=Affixment(state["affixment"]),
+            pose=np.asarray(state["pose"], dtype=float).reshape(4, 4),
+            nominal_pose=np.asarray(state["nominal_pose"], dtype=float).reshape(4, 4),
+        )
+        for name, state in repo.states_at(session, record.id, revision)
+    ]
+    return WorldTree(nodes, revision=revision)
+
+
+def lookup_at(
+    session: Session, world: str, revision: int, name: str, relative_to: str
+) -> dict[str, Any]:
+    tree = tree_at(session, world, revision)
+    T = tree.relative_pose(name, relative_to)
+    session.rollback()
+    return {"pose": pose_out(T), "name": name, "relative_to": relative_to, "revision": revision}
+
+
+def events_after(session: Session, world: str, after: int, limit: int) -> list[dict[str, Any]]:
+    """Change events after event id ``after``.
+
+    Raises
+    ------
+    FutureEventError
+        If ``after`` lies beyond the newest event (a stream resumed from the future).
+    """
+    record = repo.find_world(session, world)
+    newest = repo.last_change_id(session, record.id)
+    if after > newest:
+        raise FutureEventError(
+            f"event {after} has not happened: the newest event of {world!r} is {newest}; "
+            "resume from an id the stream gave you, or from 0",
+            newest=newest,
+        )
+    events = repo.changes_after(session, record.id, after, limit)
+    session.rollback()
+    for event in events:
+        event["at"] = as_utc(event["at"]).isoformat()
+    return events
