@@ -12,6 +12,7 @@ from api.schemas.calibration import (
     CalibrateRequest,
     ConditionRequest,
     FeatureCreate,
+    LocateRequest,
     MeasurementCreate,
     RevertRequest,
 )
@@ -151,4 +152,18 @@ def condition(
 ) -> dict[str, Any]:
     return service.condition(
         session, cache, world, name, body.feature, body.type, body.apply, body.source
+    )
+
+
+@router.post(
+    "/nodes/{name}/locate",
+    responses=ERRORS,
+    summary="Locate a node from contacts on its features (document 000): preview or apply",
+)
+def locate(
+    world: str, name: str, body: LocateRequest, session: SessionDep, cache: CacheDep
+) -> dict[str, Any]:
+    problem = body.model_dump(exclude_none=True, exclude={"resting_on", "apply", "requested_by"})
+    return service.locate(
+        session, cache, world, name, problem, body.resting_on, body.apply, body.requested_by
     )

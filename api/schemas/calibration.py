@@ -7,7 +7,7 @@ from typing import Any, Literal
 from pydantic import Field
 
 from api.schemas.common import FiniteFloat, Strict, Vector3
-from api.schemas.geometry import FeatureKind
+from api.schemas.geometry import FeatureKind, FixtureConstraint, FixtureContact, KnownPlane
 
 
 class FeatureCreate(Strict):
@@ -62,3 +62,19 @@ class ConditionRequest(Strict):
         description="The feature's latest measurement (remembered: re-derived when it is "
         "measured again or its owner recalibrated), or its nominal geometry (once).",
     )
+
+
+class LocateRequest(Strict):
+    """Contacts on the node's features (element ids are feature names), relative to a
+    known plane; as /geometry/fixture/solve, without 'elements' (the features are)."""
+
+    known_plane: KnownPlane
+    contacts: list[FixtureContact]
+    constraints: list[FixtureConstraint] = Field(default_factory=list)
+    resting_on: str | None = Field(
+        default=None,
+        description="A plane feature of the node (its normal pointing out of the material) "
+        "that rests on the known plane.",
+    )
+    apply: bool = False
+    requested_by: str | None = None

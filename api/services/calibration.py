@@ -16,6 +16,7 @@ from api.services.nodes import node_out
 from api.services.store import TreeCache, WorldView, reading, writing
 from api.services.worlds import as_utc
 from rworld.calibration.conditions import condition_frame
+from rworld.calibration.fixture import problem_from_dict, solve_fixture
 from rworld.calibration.workflow import correct_node, measure, residuals_by_feature
 from rworld.errors import InputError
 from rworld.geometry.features import Feature, feature_from_dict
@@ -466,3 +467,136 @@ def rederive(session: Session, view: WorldView, features: set[str]) -> list[str]
         repo.update_nodes(session, view.world_id, [changed])
         done.append(node.name)
     return done
+
+
+# -------------------------------------------------------------------- locate
+ELEMENT_TYPES = {
+    "point": "point",
+    "sphere": "sphere",
+    "line": "line",
+    "cylinder": "cylinder",
+    "plane": "plane",
+}
+
+
+def locate(
+    session: Session,
+    cache: TreeCache,
+    world: str,
+    node: str,
+    request: dict[str, Any],
+    resting_on: str | None,
+    apply: bool,
+    requested_by: str | None,
+) -> dict[str, Any]:
+    """Locate a node from contacts on its features (document 000): every real solution
+    of the contact set, the node's current model as the nominal that selects one, and
+    its pose from the selected solution's elements (preview, or applied)."""
+    bracket = writing if apply else reading
+    with bracket(session, cache, world) as view:
+        tree = view.tree
+        target = tree.node(node)
+        T_world_node = tree.world_pose(node)
+        named = {c["element"] for c in request.get("contacts", [])}
+        for constraint in request.get("constraints", []):
+            named |= set(constraint.get("between", []))
+        named.discard("known_plane")
+        elements, design, nominal = [], {}, {}
+        for name in sorted(named):
+            feature = crepo.find_feature(session, view.world_id, name)
+            if feature.node != node:
+                raise InputError(f"{name!r} is a feature of {feature.node!r}, not of {node!r}")
+            if feature.kind not in ELEMENT_TYPES:
+                raise InputError(
+                    f"a {feature.kind} ({name!r}) cannot be a fixture element; "
+                    "use points, spheres, lines, cylinders and planes"
+                )
+            geometry = feature_from_dict(feature.kind, feature.nominal)
+            element: dict[str, Any] = {"id": name, "type": ELEMENT_TYPES[feature.kind]}
+            radius = getattr(geometry, "radius", None)
+            if radius is not None:
+                element["radius"] = float(radius)
+            elements.append(element)
+            design[name] = _element_geometry(geometry.to_dict())
+            nominal[name] = _element_geometry(geometry.transformed(T_world_node).to_dict())
+        if resting_on is not None:
+            base = crepo.find_feature(session, view.world_id, resting_on)
+            if base.node != node or base.kind != "plane":
+                raise InputError(f"resting_on must be a plane feature of {node!r}")
+            # The resting face's outward normal points into the table: the known plane,
+            # seen from the node, is that face turned round.
+            face = _element_geometry(base.nominal)
+            design["known_plane"] = {
+                "normal": [-x for x in face["normal"]],
+                "offset": -face["offset"],
+            }
+        problem = problem_from_dict(
+            {**request, "elements": elements, "design": design, "nominal": nominal}
+        )
+        solution = solve_fixture(problem)
+        body = solution.to_dict()
+        if solution.selected is None:
+            raise InputError(
+                "no admissible solution of the contact set: check the approach directions "
+                "and the node's model",
+                solutions=len(solution.solutions),
+            )
+        chosen = solution.solutions[solution.selected]
+        if chosen.pose is None:
+            raise InputError(
+                f"the features of {node!r} do not fix its pose; name more of them (or resting_on)"
+            )
+        T_world_located = chosen.pose
+        T_parent_after = invert(tree.world_pose(target.parent)) @ T_world_located
+        record_id = None
+        if apply:
+            record_id = crepo.add_calibration(
+                session,
+                view.world_id,
+                {
+                    "node_name": node,
+                    "action": "locate",
+                    "requested_by": requested_by,
+                    "inputs": {
+                        "contacts": request.get("contacts", []),
+                        "known_plane": request.get("known_plane"),
+                    },
+                    "rms": chosen.pose_rms,
+                    "residuals": {"max_residual": chosen.max_residual, "singular": chosen.singular},
+                    "pose_before": flat_pose(target.pose),
+                    "pose_after": flat_pose(T_parent_after),
+                    "covariance": None,
+                    "world_revision": view.revision,
+                },
+            )
+            view.note("located", calibration=record_id)
+            (changed,) = tree.edit(node, pose=T_parent_after)
+            repo.update_nodes(session, view.world_id, [changed])
+        alternatives = [
+            pose_out(s.pose)
+            for k, s in enumerate(solution.solutions)
+            if k != solution.selected and s.admissible and s.pose is not None
+        ]
+        return {
+            "pose": pose_out(T_world_located),
+            "nominal_pose": pose_out(T_world_node),
+            "correction": pose_out(invert(T_world_node) @ T_world_located),
+            "singular": chosen.singular,
+            "pose_rms": chosen.pose_rms,
+            "alternatives": alternatives,
+            "solutions": body["solutions"],
+            "selected": body["selected"],
+            "stages": body["stages"],
+            "applied": apply,
+            "calibration": record_id,
+        }
+
+
+def _element_geometry(canonical: dict[str, Any]) -> dict[str, Any]:
+    """The fixture solver's geometry keys of a feature (it takes no 'point' of a plane)."""
+    return {
+        k: v
+        for k, v in canonical.items()
+        if k in ("center", "point", "direction", "normal", "offset")
+        and not ("normal" in canonical and k == "point")
+    }
