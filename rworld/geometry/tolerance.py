@@ -196,3 +196,38 @@ SAT_PARALLEL = 1e-12
 #: A direction whose norm is within this of 1 is a unit vector to round-off and is kept
 #: as given (normalising it again would change its last bits on every round trip).
 UNIT_ROUNDOFF = 1e-15
+
+# --- fixture solver: eigenvalue method (rworld.calibration.fixture.eigen) ------
+#: Largest Macaulay matrix (number of monomial columns) tried before the homotopy is
+#: used instead: an SVD of a few hundred columns costs milliseconds, beyond that the
+#: homotopy is no slower.
+EIGEN_MAX_COLUMNS = 260
+
+#: Numerical rank of the Macaulay matrix: singular values above this (relative to the
+#: largest) are signal. The equations are exact polynomials in unit-scaled data, so the
+#: null space shows at round-off level (~1e-15).
+EIGEN_RANK = 1e-9
+
+#: ... and no singular value may lie within this factor of EIGEN_RANK on either side
+#: (signal ≥ 1e-7, noise ≤ 1e-11), or the rank is ambiguous and the homotopy is used.
+EIGEN_RANK_GAP = 1e2
+
+#: The shifted null space T = S_h V must have σ_min/σ_max above this (full column rank),
+#: the condition under which every solution is an eigenvalue.
+EIGEN_SHIFT_RANK = 1e-9
+
+#: Where only some groups of unknowns pass the EIGEN_SHIFT_RANK test, the eigenvalues
+#: separate solutions only by those groups' coordinates; two eigenvalues closer than
+#: this (relative) may then hide distinct solutions (or a double root), and a larger
+#: Macaulay degree, where every group passes, is used instead.
+EIGEN_CLUSTER = 1e-4
+
+#: An eigen-solution whose homogenising coordinate is below this (relative) is at
+#: infinity (|x| ~ 1e6 in unit scale, far beyond any fixture); eigenvector round-off
+#: is ~1e-12 for simple roots, so the bound is looser than the homotopy's AT_INFINITY.
+EIGEN_AT_INFINITY = 1e-6
+
+#: A finite eigen-solution must polish to a residual below this (relative to
+#: (1 + |x|)^degree, equations normalised to unit largest coefficient), else the
+#: eigenvalue method is not trusted for the block and the homotopy is used.
+EIGEN_ROOT_RESIDUAL = 1e-10
