@@ -222,6 +222,12 @@ EIGEN_SHIFT_RANK = 1e-9
 #: Macaulay degree, where every group passes, is used instead.
 EIGEN_CLUSTER = 1e-4
 
+#: Step (relative to 1 + |x|) of the central differences giving the second derivatives
+#: in the deflated Gauss–Newton polish of a multiple root: their error (~step², ~1e-10)
+#: slows convergence slightly but does not move the point converged to, whose residual
+#: is exact.
+DEFLATION_DIFFERENCE = 1e-5
+
 #: An eigen-solution whose homogenising coordinate is below this (relative) is at
 #: infinity (|x| ~ 1e6 in unit scale, far beyond any fixture); eigenvector round-off
 #: is ~1e-12 for simple roots, so the bound is looser than the homotopy's AT_INFINITY.
