@@ -222,6 +222,10 @@ EIGEN_SHIFT_RANK = 1e-9
 #: Macaulay degree, where every group passes, is used instead.
 EIGEN_CLUSTER = 1e-4
 
+#: Degrees tried after one whose linear algebra passed every check but whose
+#: eigen-solutions did not all polish to roots, before the homotopy is used.
+EIGEN_DEGREE_RETRIES = 2
+
 #: Step (relative to 1 + |x|) of the central differences giving the second derivatives
 #: in the deflated Gauss–Newton polish of a multiple root: their error (~step², ~1e-10)
 #: slows convergence slightly but does not move the point converged to, whose residual
@@ -232,6 +236,16 @@ DEFLATION_DIFFERENCE = 1e-5
 #: infinity (|x| ~ 1e6 in unit scale, far beyond any fixture); eigenvector round-off
 #: is ~1e-12 for simple roots, so the bound is looser than the homotopy's AT_INFINITY.
 EIGEN_AT_INFINITY = 1e-6
+
+#: Eigen-solutions with a homogenising coordinate below this (relative; |x| ≳ 1e3 in
+#: unit scale) may be the far-spread eigenvalues of a multiple solution at infinity: one
+#: that does not polish to a new root is counted at infinity instead of failing the block.
+EIGEN_NEAR_INFINITY = 1e-3
+
+#: Polishing may move a (not near-infinite) eigen-solution by at most this (relative):
+#: simple roots come out of the eigenvectors to ~1e-10, a k-fold root to ~eps^(1/k)
+#: (1e-4 for k = 4); a larger move means the estimate was not of that root.
+EIGEN_POLISH_MOVE = 1e-3
 
 #: A finite eigen-solution must polish to a residual below this (relative to
 #: (1 + |x|)^degree, equations normalised to unit largest coefficient), else the
