@@ -2,9 +2,10 @@
 
 Figures (one run, side by side, as BASELINES.md asks):
 - Example 2 of document 000 through ``solve_fixture`` (request -> every real solution);
-- the paper's own Example 2 system (eqs. 26, 29, 30, 31) through the homotopy
-  ``solve_square``, against sympy ``groebner`` + eigenvalues of a multiplication
-  matrix on the same system (exact rationals), and the solution counts of each;
+- the paper's own Example 2 system (eqs. 26, 29, 30, 31) through the Macaulay
+  eigenvalue method ``solve_square_eigen`` (what ``solve_fixture`` uses) and through the
+  homotopy ``solve_square`` (its fallback), against sympy ``groebner`` + eigenvalues of a
+  multiplication matrix on the same system (exact rationals), and the solution counts;
 - Example 1 (two spheres, the ≤ 5 ms target) through ``solve_fixture``, against the
   oracle on its two staged systems.
 """
@@ -14,9 +15,10 @@ from __future__ import annotations
 import numpy as np
 import sympy
 
-from bench.fixture_oracle import distinct, example2_paper_equations, solve_groebner
+from bench.fixture_oracle import distinct, example2_paper_equations, real, solve_groebner
 from bench.harness import Result, median_time
 from rworld.calibration.fixture import problem_from_dict, solve_fixture
+from rworld.calibration.fixture.eigen import solve_square_eigen
 from rworld.calibration.fixture.homotopy import solve_square
 from rworld.calibration.fixture.polynomial import Polynomial
 
@@ -72,7 +74,7 @@ def _example1_oracle() -> int:
 def run() -> list[Result]:
     results: list[Result] = []
     p2 = problem_from_dict(EXAMPLE_2)
-    t_ex2 = median_time(lambda: solve_fixture(p2), repeat=7)
+    t_ex2 = median_time(lambda: solve_fixture(p2), repeat=21)
     sol2 = solve_fixture(p2).to_dict()["stages"][0]
 
     eqs, gens = example2_paper_equations()
@@ -87,11 +89,16 @@ def run() -> list[Result]:
         lambda: solve_square(polys, np.random.default_rng(3), line_groups), repeat=7
     )
     ours2 = solve_square(polys, np.random.default_rng(3), line_groups)
-    t_sympy = median_time(lambda: solve_groebner(eqs, gens), repeat=3)
+    t_eig = median_time(
+        lambda: solve_square_eigen(polys, np.random.default_rng(3), line_groups), repeat=15
+    )
+    eig = solve_square_eigen(polys, np.random.default_rng(3), line_groups)
+    assert eig is not None, "the eigenvalue method did not certify Example 2"
+    t_sympy = median_time(lambda: solve_groebner(eqs, gens), repeat=5)
     oracle, D = solve_groebner(eqs, gens)
 
     p1 = problem_from_dict(EXAMPLE_1)
-    t_ex1 = median_time(lambda: solve_fixture(p1), repeat=15)
+    t_ex1 = median_time(lambda: solve_fixture(p1), repeat=31)
     t_ex1_sympy = median_time(_example1_oracle, repeat=3)
 
     results += [
@@ -102,6 +109,24 @@ def run() -> list[Result]:
             "sympy groebner+eig, paper eqs. 26/29/30/31",
             t_sympy * 1e3,
             "<= 10 ms",
+        ),
+        Result(
+            f"Example 2 paper eqs., Macaulay eigenvalue method (null space {eig.paths}, "
+            f"{eig.finite_paths} finite, {len(eig.roots)} distinct)",
+            t_eig * 1e3,
+            "ms",
+            "sympy groebner+eig, same system",
+            t_sympy * 1e3,
+            ">= 10x faster than sympy",
+        ),
+        Result(
+            "Example 2 paper eqs.: solutions with multiplicity / distinct / real (eigen)",
+            float(eig.finite_paths),
+            "count",
+            "sympy: dimension of the quotient ring",
+            float(D),
+            f"{eig.finite_paths}/{len(eig.roots)}/{len(eig.real_roots())}"
+            f" (sympy {D}/{len(distinct(oracle))}/{len(real(distinct(oracle)))})",
         ),
         Result(
             f"Example 2 paper eqs., 2-homogeneous homotopy ({ours2.paths} paths, "
