@@ -242,6 +242,12 @@ EIGEN_AT_INFINITY = 1e-6
 #: that does not polish to a new root is counted at infinity instead of failing the block.
 EIGEN_NEAR_INFINITY = 1e-3
 
+#: An estimate from an eigenvalue cluster is taken to the multiple root found by
+#: deflation only if within this (relative) of it: a double root's estimates lie ~√eps
+#: from it, while a simple root's estimate next to a multiple root (accurate to ~1e-12)
+#: must not be pulled onto it; the others take the Newton path.
+EIGEN_DEFLATION_MOVE = 1e-6
+
 #: Polishing may move a (not near-infinite) eigen-solution by at most this (relative):
 #: simple roots come out of the eigenvectors to ~1e-10, a k-fold root to ~eps^(1/k)
 #: (1e-4 for k = 4); a larger move means the estimate was not of that root.
