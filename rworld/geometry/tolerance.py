@@ -197,6 +197,7 @@ SAT_PARALLEL = 1e-12
 #: as given (normalising it again would change its last bits on every round trip).
 UNIT_ROUNDOFF = 1e-15
 
+
 #: A covariance passed with a measured feature is refused as not symmetric when
 #: max |C − Cᵀ| exceeds this times its largest entry (serialised matrices round-trip
 #: far below it; a transposed or mistyped entry does not).
@@ -217,3 +218,65 @@ FIT_CERTAIN_SPREAD = 1e-11
 #: ... or cond(H) <= tr(H)·tr(H⁻¹) below this (the limit is 1/FIT_DEGENERATE_RATIO² =
 #: 1e14). Between a bound and its limit the eigenvalues decide, exactly as before.
 FIT_CERTAIN_CONDITION = 1e11
+
+
+# --- fixture solver: eigenvalue method (rworld.calibration.fixture.eigen) ------
+#: Largest Macaulay matrix (number of monomial columns) tried before the homotopy is
+#: used instead: a rank-revealing QR of a few hundred columns costs milliseconds, beyond
+#: that the homotopy is no slower.
+EIGEN_MAX_COLUMNS = 260
+
+#: Numerical rank of the Macaulay matrix: singular values above this (relative to the
+#: largest) are signal. The equations are exact polynomials in unit-scaled data, so the
+#: null space shows at round-off level (~1e-15).
+EIGEN_RANK = 1e-9
+
+#: ... and no singular value may lie within this factor of EIGEN_RANK on either side
+#: (signal ≥ 1e-7, noise ≤ 1e-11), or the rank is ambiguous and the homotopy is used.
+EIGEN_RANK_GAP = 1e2
+
+#: The shifted null space T = S_h V must have σ_min/σ_max above this (full column rank),
+#: the condition under which every solution is an eigenvalue.
+EIGEN_SHIFT_RANK = 1e-9
+
+#: Where only some groups of unknowns pass the EIGEN_SHIFT_RANK test, the eigenvalues
+#: separate solutions only by those groups' coordinates; two eigenvalues closer than
+#: this (relative) may then hide distinct solutions (or a double root), and a larger
+#: Macaulay degree, where every group passes, is used instead.
+EIGEN_CLUSTER = 1e-4
+
+#: Degrees tried after one whose linear algebra passed every check but whose
+#: eigen-solutions did not all polish to roots, before the homotopy is used.
+EIGEN_DEGREE_RETRIES = 2
+
+#: Step (relative to 1 + |x|) of the central differences giving the second derivatives
+#: in the deflated Gauss–Newton polish of a multiple root: their error (~step², ~1e-10)
+#: slows convergence slightly but does not move the point converged to, whose residual
+#: is exact.
+DEFLATION_DIFFERENCE = 1e-5
+
+#: An eigen-solution whose homogenising coordinate is below this (relative) is at
+#: infinity (|x| ~ 1e6 in unit scale, far beyond any fixture); eigenvector round-off
+#: is ~1e-12 for simple roots, so the bound is looser than the homotopy's AT_INFINITY.
+EIGEN_AT_INFINITY = 1e-6
+
+#: Eigen-solutions with a homogenising coordinate below this (relative; |x| ≳ 1e3 in
+#: unit scale) may be the far-spread eigenvalues of a multiple solution at infinity: one
+#: that does not polish to a new root is counted at infinity instead of failing the block.
+EIGEN_NEAR_INFINITY = 1e-3
+
+#: An estimate from an eigenvalue cluster is taken to the multiple root found by
+#: deflation only if within this (relative) of it: a double root's estimates lie ~√eps
+#: from it, while a simple root's estimate next to a multiple root (accurate to ~1e-12)
+#: must not be pulled onto it; the others take the Newton path.
+EIGEN_DEFLATION_MOVE = 1e-6
+
+#: Polishing may move a (not near-infinite) eigen-solution by at most this (relative):
+#: simple roots come out of the eigenvectors to ~1e-10, a k-fold root to ~eps^(1/k)
+#: (1e-4 for k = 4); a larger move means the estimate was not of that root.
+EIGEN_POLISH_MOVE = 1e-3
+
+#: A finite eigen-solution must polish to a residual below this (relative to
+#: (1 + |x|)^degree, equations normalised to unit largest coefficient), else the
+#: eigenvalue method is not trusted for the block and the homotopy is used.
+EIGEN_ROOT_RESIDUAL = 1e-10
