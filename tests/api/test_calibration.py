@@ -307,20 +307,33 @@ def test_locate_a_fixture_by_contacts_selects_the_nominal_solution(client, world
     """Document 000, Example 1: two spheres of radius 1 resting 3 above the table. The
     fixture's model (nominally at (1, 1, 0)) chooses between the two real solutions."""
     nominal = pose_from_rotation_translation(
-        Rotation.from_rotvec([0, 0, 0.02]).as_matrix(), [1.01, 0.99, 0.0])
-    client.post(f"{world}/nodes", json={"name": "fixture", "kind": "object",
-                                         "pose": {"matrix": nominal.tolist()}})
-    client.post(f"{world}/nodes", json={"name": "nest", "kind": "frame", "parent": "fixture",
-                                         "pose": {"position": [2, 0, 3],
-                                                  "quaternion": [0, 0, 0, 1]}})
+        Rotation.from_rotvec([0, 0, 0.02]).as_matrix(), [1.01, 0.99, 0.0]
+    )
+    client.post(
+        f"{world}/nodes",
+        json={"name": "fixture", "kind": "object", "pose": {"matrix": nominal.tolist()}},
+    )
+    client.post(
+        f"{world}/nodes",
+        json={
+            "name": "nest",
+            "kind": "frame",
+            "parent": "fixture",
+            "pose": {"position": [2, 0, 3], "quaternion": [0, 0, 0, 1]},
+        },
+    )
     for name, nominal_geometry in (
         ("s1", {"center": [0, 0, 3], "radius": 1.0}),
         ("s2", {"center": [4, 0, 3], "radius": 1.0}),
     ):
-        client.post(f"{world}/nodes/fixture/features",
-                    json={"name": name, "kind": "sphere", "nominal": nominal_geometry})
-    client.post(f"{world}/nodes/fixture/features", json={
-        "name": "bottom", "kind": "plane", "nominal": {"normal": [0, 0, -1], "offset": 0}})
+        client.post(
+            f"{world}/nodes/fixture/features",
+            json={"name": name, "kind": "sphere", "nominal": nominal_geometry},
+        )
+    client.post(
+        f"{world}/nodes/fixture/features",
+        json={"name": "bottom", "kind": "plane", "nominal": {"normal": [0, 0, -1], "offset": 0}},
+    )
     body = {
         "known_plane": {"normal": [0, 0, 1], "offset": 0.0},
         "constraints": [
@@ -329,12 +342,21 @@ def test_locate_a_fixture_by_contacts_selects_the_nominal_solution(client, world
             {"type": "distance", "between": ["s1", "s2"], "value": 4.0},
         ],
         "contacts": [
-            {"element": "s1", "probe": {"type": "point", "center": [1, 1, 4]},
-             "approach": [0, 0, -1]},
-            {"element": "s1", "probe": {"type": "sphere", "center": [2.25, 1, 3],
-                                        "radius": 0.25}},
-            {"element": "s2", "probe": {"type": "line", "point": [2, 0, 0],
-                                        "direction": [1, 0, 1], "radius": 0.0}},
+            {
+                "element": "s1",
+                "probe": {"type": "point", "center": [1, 1, 4]},
+                "approach": [0, 0, -1],
+            },
+            {"element": "s1", "probe": {"type": "sphere", "center": [2.25, 1, 3], "radius": 0.25}},
+            {
+                "element": "s2",
+                "probe": {
+                    "type": "line",
+                    "point": [2, 0, 0],
+                    "direction": [1, 0, 1],
+                    "radius": 0.0,
+                },
+            },
         ],
         "resting_on": "bottom",
     }
@@ -349,7 +371,9 @@ def test_locate_a_fixture_by_contacts_selects_the_nominal_solution(client, world
     assert applied["applied"] and applied["calibration"] is not None
     np.testing.assert_allclose(
         np.array(client.get(f"{world}/poses/nest").json()["pose"]["matrix"])[:3, 3],
-        [3, 1, 3], atol=1e-9)  # a frame on the fixture follows
+        [3, 1, 3],
+        atol=1e-9,
+    )  # a frame on the fixture follows
     assert client.get(f"{world}/nodes/fixture/calibrations").json()[0]["action"] == "locate"
     bad = {**body, "contacts": body["contacts"][:2]}
     r = client.post(f"{world}/nodes/fixture/locate", json=bad)
