@@ -56,7 +56,10 @@ class PoseLookupFastPath:
         query = scope.get("query_string", b"")
         relative_to = "world"
         if query:
-            values = parse_qs(query.decode("latin-1")).get("relative_to")
+            params = parse_qs(query.decode("latin-1"))
+            if set(params) - {"relative_to"}:
+                return None  # a covariance (or anything else) is the route's to answer
+            values = params.get("relative_to")
             if values:
                 relative_to = values[-1]  # FastAPI also takes the last of repeated values
         state = scope["app"].state

@@ -33,7 +33,20 @@ def run_migrations_online() -> None:
     assert url is not None
     engine = make_engine(url)
     with engine.connect() as conn:
+        sqlite = conn.dialect.name == "sqlite"
+        if sqlite:
+            # Batch mode re-creates tables; with foreign keys enforced, dropping the old
+            # table would cascade deletes into every table that references it. Off for
+            # the migration (it must be set outside a transaction), checked after.
+            conn.exec_driver_sql("PRAGMA foreign_keys=OFF")
+            conn.commit()  # end the transaction the pragma began, before migrating
         _run(conn)
+        if sqlite:
+            broken = conn.exec_driver_sql("PRAGMA foreign_key_check").fetchall()
+            conn.exec_driver_sql("PRAGMA foreign_keys=ON")
+            conn.commit()
+            if broken:
+                raise RuntimeError(f"the migration left broken foreign keys: {broken[:5]}")
     engine.dispose()
 
 

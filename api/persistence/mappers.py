@@ -32,6 +32,9 @@ def node_values(node: Node) -> dict[str, Any]:
         "nominal_pose": flat_pose(node.nominal_pose),
         "properties": props,
         "version": node.version,
+        "pose_covariance": None
+        if node.pose_covariance is None
+        else np.asarray(node.pose_covariance, dtype=float).ravel().tolist(),
         "updated_at": utcnow(),
     }
 
@@ -59,4 +62,7 @@ def node_from_values(values: Any) -> Node:
         nominal_pose=pose_from_flat(values["nominal_pose"]),
         properties=properties_from_dict(kind, values["properties"] or {}),
         version=values["version"],
+        pose_covariance=None
+        if values["pose_covariance"] is None
+        else np.asarray(values["pose_covariance"], dtype=float).reshape(6, 6),
     )

@@ -133,6 +133,7 @@ _NODE_COLUMNS = (
     NodeRow.nominal_pose,
     NodeRow.properties,
     NodeRow.version,
+    NodeRow.pose_covariance,
 )
 
 
@@ -171,6 +172,7 @@ _UPDATE_NODE = (
                 "nominal_pose",
                 "properties",
                 "version",
+                "pose_covariance",
                 "updated_at",
             )
         }

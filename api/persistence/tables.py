@@ -78,6 +78,8 @@ class NodeRow(Base):
     nominal_pose: Mapped[list[float]] = mapped_column(JSON)
     properties: Mapped[dict[str, Any]] = mapped_column(JSON, default=dict)
     version: Mapped[int] = mapped_column(Integer, default=1)
+    # 6×6 covariance of the calibrated pose in the parent's frame, row-major; or null.
+    pose_covariance: Mapped[list[float] | None] = mapped_column(JSON, nullable=True)
     created_at: Mapped[datetime] = mapped_column(DateTime(timezone=True), default=utcnow)
     updated_at: Mapped[datetime] = mapped_column(
         DateTime(timezone=True), default=utcnow, onupdate=utcnow

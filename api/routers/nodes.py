@@ -236,6 +236,13 @@ def lookup_pose(
     relative_to: Annotated[
         str, Query(description="The frame to express it in (a in T_a_b)")
     ] = "world",
+    covariance: Annotated[
+        bool,
+        Query(
+            description="Add the 6×6 covariance propagated from the calibrated poses on the "
+            "path (rot_x .. t_z, in the frame relative_to)"
+        ),
+    ] = False,
 ) -> dict[str, Any]:
-    # Lookups the cache can answer never get here: api.fastpath serves them first.
-    return service.lookup_pose(session, cache, world, name, relative_to)
+    # Lookups the cache can answer (without a covariance) are served by api.fastpath.
+    return service.lookup_pose(session, cache, world, name, relative_to, covariance=covariance)

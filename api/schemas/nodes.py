@@ -141,6 +141,10 @@ class PoseLookup(BaseModel):
     name: str
     relative_to: str
     revision: int
+    covariance: list[list[float]] | None = Field(
+        default=None, description="With ?covariance=true: 6×6, first order along the path."
+    )
+    covariance_parameters: list[str] | None = None
 
 
 class MoveRequest(Strict):

@@ -252,7 +252,13 @@ def calibrate(
                 },
             )
             view.note("calibrated", calibration=record_id)
-            (changed,) = tree.edit(node, pose=correction.T_parent_after)
+            (changed,) = tree.edit(
+                node,
+                pose=correction.T_parent_after,
+                pose_covariance=parent_frame_covariance(
+                    registration.covariance, T_world_parent, method
+                ),
+            )
             repo.update_nodes(session, view.world_id, [changed])
         out = {
             "pose": pose_out(correction.T_world_measured),
@@ -600,3 +606,17 @@ def _element_geometry(canonical: dict[str, Any]) -> dict[str, Any]:
         if k in ("center", "point", "direction", "normal", "offset")
         and not ("normal" in canonical and k == "point")
     }
+
+
+def parent_frame_covariance(
+    covariance_world: np.ndarray | None, T_world_parent: np.ndarray, method: str
+) -> np.ndarray | None:
+    """A calibrated pose's 6×6 covariance moved from the world frame (where the
+    registration gives it) into the parent's: δθ_p = R_wpᵀ δθ_w, δt_p = R_wpᵀ δt_w."""
+    if covariance_world is None or method != "orthogonal":
+        return None
+    R_t = T_world_parent[:3, :3].T
+    B = np.zeros((6, 6))
+    B[:3, :3] = R_t
+    B[3:, 3:] = R_t
+    return B @ np.asarray(covariance_world, dtype=float) @ B.T

@@ -26,7 +26,11 @@ from rworld.model.nodes import (
     merge_properties,
     properties_from_dict,
 )
-from rworld.model.tree import Node, WorldTree, new_node
+from rworld.model.tree import Node, WorldTree, new_node, relative_pose_covariance
+
+#: The parametrisation of a pose covariance: R ← exp([δθ]×) R, t ← t + δt, in the frame
+#: the pose is expressed in (rad, m).
+POSE_PARAMETERS = ("rot_x", "rot_y", "rot_z", "t_x", "t_y", "t_z")
 
 
 def node_out(tree: WorldTree, node: Node) -> dict[str, Any]:
@@ -253,9 +257,15 @@ def lookup_pose(
     name: str,
     relative_to: str,
     blocking: bool = True,
+    covariance: bool = False,
 ) -> dict[str, Any]:
     with reading(session, cache, world, blocking) as view:
-        return _lookup(view.tree, name, relative_to)
+        out = _lookup(view.tree, name, relative_to)
+        if covariance:
+            sigma = relative_pose_covariance(view.tree, name, relative_to)
+            out["covariance"] = sigma.tolist()
+            out["covariance_parameters"] = list(POSE_PARAMETERS)
+        return out
 
 
 def lookup_pose_cached(

@@ -19,6 +19,7 @@ from dataclasses import dataclass, field, replace
 from enum import StrEnum
 
 import numpy as np
+from scipy.spatial.transform import Rotation
 
 from rworld.errors import (
     AffixmentCycleError,
@@ -58,9 +59,15 @@ class Node:
     nominal_pose: Array = field(default_factory=identity)
     properties: Properties = field(default_factory=NoProperties)
     version: int = 1
+    #: 6×6 covariance of ``pose`` from its calibration, in the parent's frame:
+    #: R ← exp([δθ]×) R, t ← t + δt (rad, m). Any other change of the pose drops it.
+    pose_covariance: Array | None = None
 
     def changed(self, **changes: object) -> Node:
-        """A copy with ``changes`` applied and the version incremented."""
+        """A copy with ``changes`` applied and the version incremented; a new ``pose``
+        without a new ``pose_covariance`` has none (it was not calibrated)."""
+        if "pose" in changes and "pose_covariance" not in changes:
+            changes["pose_covariance"] = None
         return replace(self, version=self.version + 1, **changes)  # type: ignore[arg-type]
 
 
@@ -339,6 +346,7 @@ class WorldTree:
         properties: Properties | None = None,
         nominal_pose: Array | None = None,
         pose: Array | None = None,
+        pose_covariance: Array | None = None,
     ) -> list[Node]:
         """Edit the model of ``name`` in one change: its properties, its nominal and/or
         its current ``T_parent_name``. Unlike :meth:`move`, setting ``pose`` changes
@@ -352,6 +360,7 @@ class WorldTree:
             changes["nominal_pose"] = as_pose(nominal_pose, "nominal pose")
         if pose is not None:
             changes["pose"] = as_pose(pose)
+            changes["pose_covariance"] = pose_covariance
         return self._replace(node.changed(**changes))
 
     def attach(
@@ -510,3 +519,56 @@ def path_product(tree: WorldTree, a: str, b: str) -> Array:
     for name in down:
         T = T @ tree.node(name).pose
     return T
+
+
+def relative_pose_covariance(tree: WorldTree, name: str, relative_to: str = WORLD) -> Array:
+    """6×6 covariance of ``T_relative_to_name`` from the calibrated poses on the path,
+    propagated to first order; parametrised as R ← exp([δθ]×) R, t ← t + δt in the
+    frame ``relative_to`` (rad, m). Nodes without a covariance count as exact.
+
+    The Jacobian of the path product with respect to each calibrated relative pose is
+    taken by central differences (the path is short; the map is smooth).
+    """
+    up, down = tree.path_between(relative_to, name)
+    steps = [(n, True) for n in up] + [(n, False) for n in down]
+
+    def product(perturbed: str | None = None, delta: Array | None = None) -> Array:
+        T = np.eye(4)
+        for step, inverse in steps:
+            node = tree.node(step)
+            T_step = node.pose
+            if step == perturbed and delta is not None:
+                T_step = _perturbed(T_step, delta)
+            T = T @ (invert(T_step) if inverse else T_step)
+        return T
+
+    base = product()
+    out = np.zeros((6, 6))
+    h = 1e-7
+    for step, _ in steps:
+        sigma = tree.node(step).pose_covariance
+        if sigma is None:
+            continue
+        J = np.zeros((6, 6))
+        for k in range(6):
+            e = np.zeros(6)
+            e[k] = h
+            forward, back = product(step, e), product(step, -e)
+            J[:, k] = (_pose_delta(base, forward) - _pose_delta(base, back)) / (2 * h)
+        out += J @ sigma @ J.T
+    return out
+
+
+def _perturbed(T: Array, delta: Array) -> Array:
+    """``T`` moved by δ = (δθ, δt): R ← exp([δθ]×) R, t ← t + δt."""
+    out = T.copy()
+    out[:3, :3] = Rotation.from_rotvec(delta[:3]).as_matrix() @ T[:3, :3]
+    out[:3, 3] = T[:3, 3] + delta[3:]
+    return out
+
+
+def _pose_delta(T0: Array, T1: Array) -> Array:
+    """δ = (δθ, δt) with T1 = perturbed(T0, δ), to first order."""
+    dR = T1[:3, :3] @ T0[:3, :3].T
+    theta = 0.5 * np.array([dR[2, 1] - dR[1, 2], dR[0, 2] - dR[2, 0], dR[1, 0] - dR[0, 1]])
+    return np.concatenate([theta, T1[:3, 3] - T0[:3, 3]])

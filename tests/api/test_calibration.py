@@ -378,3 +378,35 @@ def test_locate_a_fixture_by_contacts_selects_the_nominal_solution(client, world
     bad = {**body, "contacts": body["contacts"][:2]}
     r = client.post(f"{world}/nodes/fixture/locate", json=bad)
     assert r.status_code == 422 and "s2" in r.json()["detail"]
+
+
+def test_a_calibrated_pose_keeps_its_covariance_and_it_travels(client, cell):
+    measure_truth(client, cell)
+    out = client.post(
+        f"{cell}/nodes/block/calibrate", json={"features": list(FACES), "apply": True}
+    ).json()
+    sigma_world = np.array(out["covariance"])
+    lookup = client.get(f"{cell}/poses/block", params={"covariance": True}).json()
+    # The table is at the world origin: the block's covariance seen from the world is
+    # the registration's own.
+    np.testing.assert_allclose(np.array(lookup["covariance"]), sigma_world, rtol=1e-5, atol=1e-18)
+    assert lookup["covariance_parameters"][0] == "rot_x"
+    # Seen from the block itself, nothing is uncertain; the hole, off the block's origin,
+    # picks up the lever arm of the rotation: δt_hole = δt − [r]× δθ, r = t_hole − t_block.
+    own = client.get(
+        f"{cell}/poses/hole", params={"relative_to": "block", "covariance": True}
+    ).json()
+    assert np.allclose(own["covariance"], 0)
+    hole = np.array(
+        client.get(f"{cell}/poses/hole", params={"covariance": True}).json()["covariance"]
+    )
+    r = np.array(client.get(f"{cell}/poses/hole").json()["pose"]["position"]) - np.array(
+        lookup["pose"]["position"]
+    )
+    lever = np.array([[0, -r[2], r[1]], [r[2], 0, -r[0]], [-r[1], r[0], 0]])
+    J = np.block([[np.eye(3), np.zeros((3, 3))], [-lever, np.eye(3)]])
+    np.testing.assert_allclose(hole, J @ sigma_world @ J.T, rtol=1e-5, atol=1e-18)
+    # Moved by hand, the pose is no longer the calibrated one: no covariance.
+    client.patch(f"{cell}/nodes/block", json={"pose": {"matrix": NOMINAL.tolist()}})
+    after = client.get(f"{cell}/poses/block", params={"covariance": True}).json()
+    assert np.allclose(after["covariance"], 0)

@@ -41,3 +41,38 @@ def test_sqlite_runs_with_foreign_keys_and_wal(tmp_path: Path):
         assert conn.execute(text("PRAGMA foreign_keys")).scalar() == 1
         assert conn.execute(text("PRAGMA journal_mode")).scalar() == "wal"
     engine.dispose()
+
+
+def test_data_survives_a_downgrade_and_upgrade_of_the_node_table(tmp_path: Path):
+    """Batch mode re-creates the node table: rows that reference it must not cascade away."""
+    url = f"sqlite:///{tmp_path / 'm.db'}"
+    db.upgrade(url)
+    engine = db.make_engine(url)
+    with engine.begin() as conn:
+        conn.execute(
+            text(
+                "INSERT INTO world (id, name, revision, created_at, updated_at) "
+                "VALUES (1, 'w', 1, '2026-01-01', '2026-01-01')"
+            )
+        )
+        conn.execute(
+            text(
+                "INSERT INTO node (world_id, name, kind, affixment, pose, nominal_pose, properties,"
+                " version, created_at, updated_at) VALUES (1, 'a', 'object', 'rigid', '[]', '[]',"
+                " '{}', 1, '2026-01-01', '2026-01-01')"
+            )
+        )
+        conn.execute(
+            text(
+                "INSERT INTO feature (world_id, name, node_name, kind, nominal, created_at) "
+                "VALUES (1, 'f', 'a', 'point', '{}', '2026-01-01')"
+            )
+        )
+    engine.dispose()
+    db.downgrade(url, "0003")
+    db.upgrade(url)
+    engine = db.make_engine(url)
+    with engine.connect() as conn:
+        assert conn.execute(text("SELECT count(*) FROM feature")).scalar() == 1
+        assert conn.execute(text("SELECT count(*) FROM node")).scalar() == 1
+    engine.dispose()
