@@ -314,6 +314,129 @@ def cmd_solve_fixture(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+def read_points(path: Path) -> Any:
+    """Probe points from a CSV or whitespace file of X Y Z columns (the plain export of
+    coordinate measuring software); a header line and extra columns are ignored."""
+    import numpy as np
+
+    from rworld.errors import InputError
+
+    rows = []
+    try:
+        lines = path.read_text(encoding="utf-8").splitlines()
+    except OSError as exc:
+        raise InputError(f"cannot read {path}: {exc.strerror}") from None
+    for number, line in enumerate(lines, 1):
+        fields = line.replace(",", " ").replace(";", " ").split()
+        if not fields or fields[0].startswith("#"):
+            continue
+        try:
+            rows.append([float(v) for v in fields[:3]])
+        except ValueError:
+            if rows:
+                raise InputError(f"{path}:{number}: not three numbers: {line.strip()!r}") from None
+            continue  # a header
+        if len(rows[-1]) != 3:
+            raise InputError(f"{path}:{number}: a point needs X Y Z, got {line.strip()!r}")
+    if not rows:
+        raise InputError(f"{path}: no points (expected X Y Z columns)")
+    return np.array(rows)
+
+
+def cmd_measure(args: argparse.Namespace) -> int:
+    points = read_points(Path(args.points))
+    scale = {"m": 1.0, "mm": 1e-3}[args.unit]
+    with _client(args) as client:
+        world = _choose_world(client, args.world)
+        out = client.measure(
+            world,
+            args.feature,
+            points * scale,
+            probe_radius=args.probe_radius * scale,
+            material=args.material,
+        )
+    if args.json:
+        _print_json(out)
+        return EXIT_OK
+    geometry = {k: v for k, v in (out["measured"] or {}).items()}
+    print(
+        f"{args.feature}: measurement {out['id']}, {out['n_points']} points, "
+        f"rms {out['rms'] * 1e6:.2f} µm, max {out['max_abs_residual'] * 1e6:.2f} µm"
+    )
+    for key, value in geometry.items():
+        print(f"  {key:9} {value}")
+    for flag in out["flags"]:
+        print(f"  flagged: {flag}")
+    if out.get("rederived"):
+        print(f"  re-derived: {', '.join(out['rederived'])}")
+    return EXIT_OK
+
+
+def cmd_calibrate(args: argparse.Namespace) -> int:
+    from rworld.geometry.transforms import rotation_angle
+
+    with _client(args) as client:
+        world = _choose_world(client, args.world)
+        out = client.calibrate(
+            world,
+            args.node,
+            args.features.split(","),
+            oriented=not args.unoriented,
+            apply=args.apply,
+            accept_flagged=args.accept_flagged,
+        )
+    if args.json:
+        _print_json(out)
+        return EXIT_OK
+    import numpy as np
+
+    correction = np.array(out["correction"]["matrix"])
+    verb = "corrected" if out["applied"] else "would be corrected (preview; --apply writes it)"
+    print(
+        f"{args.node} {verb} by {np.linalg.norm(correction[:3, 3]) * 1e3:.3f} mm and "
+        f"{rotation_angle(correction) * 1e3:.3f} mrad; rms {out['rms'] * 1e6:.2f} µm"
+    )
+    for feature, residual in out["residuals"].items():
+        shown = "–" if residual is None else f"{residual * 1e6:.2f} µm"
+        print(f"  {feature:16} {shown}")
+    if out.get("calibration"):
+        print(f"  record {out['calibration']}")
+    return EXIT_OK
+
+
+def cmd_history(args: argparse.Namespace) -> int:
+    from rich.console import Console
+    from rich.table import Table
+
+    with _client(args) as client:
+        world = _choose_world(client, args.world)
+        records = client.history(world, args.node)
+    if args.json:
+        _print_json(records)
+        return EXIT_OK
+    table = Table("record", "action", "when", "by", "rms (µm)", "position after (m)")
+    for r in records:
+        rms = "" if r["rms"] is None else f"{r['rms'] * 1e6:.2f}"
+        position = ", ".join(f"{v:.5f}" for v in r["pose_after"]["position"])
+        table.add_row(
+            str(r["id"]), r["action"], r["created_at"][:19], r["requested_by"] or "", rms, position
+        )
+    Console().print(table)
+    return EXIT_OK
+
+
+def cmd_revert(args: argparse.Namespace) -> int:
+    to: str | int = args.to if args.to == "nominal" else int(args.to)
+    with _client(args) as client:
+        world = _choose_world(client, args.world)
+        node = client.revert(world, args.node, to)
+    if args.json:
+        _print_json({"node": node.name, "pose": node.pose.tolist(), "version": node.version})
+        return EXIT_OK
+    print(f"{node.name} reverted to {args.to}: position {node.pose[:3, 3].tolist()} m")
+    return EXIT_OK
+
+
 def cmd_schema(args: argparse.Namespace) -> int:
     from rworld.cells import SCHEMA
 
@@ -402,6 +525,39 @@ def build_parser() -> argparse.ArgumentParser:
     )
     fixture_cmd.add_argument("file", help="the problem as YAML or JSON (API.md's request body)")
     fixture_cmd.set_defaults(handler=cmd_solve_fixture)
+
+    measure = commands.add_parser(
+        "measure", parents=[remote, world_opt], help="store a measurement of a feature"
+    )
+    measure.add_argument("feature")
+    measure.add_argument("--points", required=True, help="CSV or X Y Z columns, world frame")
+    measure.add_argument("--probe-radius", type=float, default=0.0, help="stylus radius")
+    measure.add_argument("--material", choices=["outside", "inside"], default="outside")
+    measure.add_argument("--unit", choices=["m", "mm"], default="m", help="of the file")
+    measure.set_defaults(handler=cmd_measure)
+
+    calibrate = commands.add_parser(
+        "calibrate", parents=[remote, world_opt], help="a node's frame from its features"
+    )
+    calibrate.add_argument("node")
+    calibrate.add_argument("--features", required=True, help="comma-separated feature names")
+    calibrate.add_argument("--apply", action="store_true", help="write the correction")
+    calibrate.add_argument("--unoriented", action="store_true", help="C1 instead of C2")
+    calibrate.add_argument("--accept-flagged", action="store_true")
+    calibrate.set_defaults(handler=cmd_calibrate)
+
+    history_cmd = commands.add_parser(
+        "history", parents=[remote, world_opt], help="a node's calibration records"
+    )
+    history_cmd.add_argument("node")
+    history_cmd.set_defaults(handler=cmd_history)
+
+    revert = commands.add_parser(
+        "revert", parents=[remote, world_opt], help="put a node back (nominal or a record)"
+    )
+    revert.add_argument("node")
+    revert.add_argument("--to", default="nominal", help="'nominal' or a record id")
+    revert.set_defaults(handler=cmd_revert)
 
     schema = commands.add_parser("schema", help="print the cell file's JSON Schema")
     schema.set_defaults(handler=cmd_schema)

@@ -13,7 +13,8 @@ over HTTP. Connection failures are retried (``retries``); nothing else is.
 
 from __future__ import annotations
 
-from collections.abc import Iterable, Mapping
+import json
+from collections.abc import Iterable, Iterator, Mapping
 from dataclasses import dataclass, field
 from datetime import datetime
 from typing import Any
@@ -486,3 +487,159 @@ class Client:
         """Whether a planned contact set locates the fixture, before probing."""
         out: dict[str, Any] = self.request("POST", "/geometry/fixture/check", json=dict(problem))
         return out
+
+    # --------------------------------------------------------------- calibration
+    def create_feature(
+        self,
+        world: str,
+        node: str,
+        name: str,
+        kind: str,
+        nominal: Mapping[str, Any],
+        tolerance: float | None = None,
+    ) -> dict[str, Any]:
+        """A feature of ``node``: its nominal geometry in the node's frame."""
+        body = {"name": name, "kind": kind, "nominal": dict(nominal), "tolerance": tolerance}
+        out: dict[str, Any] = self.request(
+            "POST", f"{self._world(world)}/nodes/{node}/features", json=body
+        )
+        return out
+
+    def features(self, world: str, node: str | None = None) -> list[dict[str, Any]]:
+        path = (
+            f"{self._world(world)}/nodes/{node}/features"
+            if node
+            else (f"{self._world(world)}/features")
+        )
+        out: list[dict[str, Any]] = self.request("GET", path)
+        return out
+
+    def measure(
+        self,
+        world: str,
+        feature: str,
+        points: ArrayLike,
+        probe_radius: float = 0.0,
+        material: str = "outside",
+        outside_point: ArrayLike | None = None,
+        last_point_is_outside: bool = False,
+    ) -> dict[str, Any]:
+        """Store a measurement of ``feature``: probe points in the world frame, fitted."""
+        body: dict[str, Any] = {
+            "points": np.asarray(points, dtype=float).tolist(),
+            "probe_radius": probe_radius,
+            "material": material,
+            "last_point_is_outside": last_point_is_outside,
+        }
+        if outside_point is not None:
+            body["outside_point"] = np.asarray(outside_point, dtype=float).tolist()
+        out: dict[str, Any] = self.request(
+            "POST", f"{self._world(world)}/features/{feature}/measurements", json=body
+        )
+        return out
+
+    def calibrate(
+        self,
+        world: str,
+        node: str,
+        features: Iterable[str],
+        oriented: bool = True,
+        apply: bool = False,
+        accept_flagged: bool = False,
+        method: str = "orthogonal",
+        requested_by: str | None = None,
+    ) -> dict[str, Any]:
+        """The node's frame from its features' latest measurements; ``apply`` corrects it."""
+        body = {
+            "features": list(features),
+            "oriented": oriented,
+            "apply": apply,
+            "accept_flagged": accept_flagged,
+            "method": method,
+            "requested_by": requested_by,
+        }
+        out: dict[str, Any] = self.request(
+            "POST", f"{self._world(world)}/nodes/{node}/calibrate", json=body
+        )
+        return out
+
+    def condition(
+        self,
+        world: str,
+        frame: str,
+        feature: str,
+        condition_type: str,
+        apply: bool = True,
+        source: str = "measured",
+    ) -> dict[str, Any]:
+        """Condition an auxiliary frame on a feature (C3 .. C13)."""
+        body = {"feature": feature, "type": condition_type, "apply": apply, "source": source}
+        out: dict[str, Any] = self.request(
+            "POST", f"{self._world(world)}/nodes/{frame}/condition", json=body
+        )
+        return out
+
+    def locate(self, world: str, node: str, contacts: Mapping[str, Any]) -> dict[str, Any]:
+        """Locate a node from contacts on its features (as ``solve_fixture``, plus
+        ``resting_on`` and ``apply``)."""
+        out: dict[str, Any] = self.request(
+            "POST", f"{self._world(world)}/nodes/{node}/locate", json=dict(contacts)
+        )
+        return out
+
+    def history(self, world: str, node: str) -> list[dict[str, Any]]:
+        """The node's calibration records, newest first."""
+        out: list[dict[str, Any]] = self.request(
+            "GET", f"{self._world(world)}/nodes/{node}/calibrations"
+        )
+        return out
+
+    def revert(self, world: str, node: str, to: str | int = "nominal") -> Node:
+        out = self.request("POST", f"{self._world(world)}/nodes/{node}/revert", json={"to": to})
+        return Node.from_json(out["node"])
+
+    def pose_covariance(
+        self, world: str, name: str, relative_to: str = "world"
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """``T_relative_to_name`` and its 6×6 covariance (rot_x .. t_z, in relative_to)."""
+        out = self.request(
+            "GET",
+            f"{self._world(world)}/poses/{name}",
+            params={"relative_to": relative_to, "covariance": "true"},
+        )
+        return matrix_of(out["pose"]), np.array(out["covariance"], dtype=float)
+
+    def pose_at(
+        self, world: str, revision: int, name: str, relative_to: str = "world"
+    ) -> np.ndarray:
+        """``T_relative_to_name`` as the world stood at ``revision``."""
+        out = self.request(
+            "GET",
+            f"{self._world(world)}/revisions/{revision}/poses/{name}",
+            params={"relative_to": relative_to},
+        )
+        return matrix_of(out["pose"])
+
+    def events(
+        self, world: str, after: int = 0, limit: int | None = None
+    ) -> Iterator[dict[str, Any]]:
+        """The change feed: each event as a dict (id, revision, node, action, reason),
+        from after event ``after``; endless unless ``limit``."""
+        params: dict[str, Any] = {"after": after}
+        if limit is not None:
+            params["limit"] = limit
+        with self._http.stream(
+            "GET", f"{self._world(world)}/events", params=params, timeout=None
+        ) as response:
+            if response.status_code >= 400:
+                response.read()
+                raise error_from_response(response)
+            block: dict[str, str] = {}
+            for line in response.iter_lines():
+                if line:
+                    key, _, value = line.partition(": ")
+                    block[key] = value
+                    continue
+                if "id" in block and "data" in block:
+                    yield {"id": int(block["id"]), **json.loads(block["data"])}
+                block = {}

@@ -106,3 +106,64 @@ def _world_file(tmp_path: Path, name: str) -> Path:
     path = tmp_path / f"{name}.yaml"
     path.write_text(f"version: 1\nworlds:\n  {name}:\n    nodes: {{}}\n")
     return path
+
+
+def test_measure_calibrate_history_revert_through_the_command(server, tmp_path: Path):
+    import numpy as np
+
+    from rworld.client import Client
+
+    with Client(server) as rw:
+        rw.create_world("clical")
+        rw.create_node("clical", "block", "object")
+        faces = {"top": ([0, 0, 1], -0.2), "front": ([-1, 0, 0], 0.0), "side": ([0, -1, 0], 0.0)}
+        for name, (normal, offset) in faces.items():
+            rw.create_feature(
+                "clical", "block", name, "plane", {"normal": normal, "offset": offset}
+            )
+    rng = np.random.default_rng(4)
+    shift = np.array([0.002, -0.001, 0.0005])
+    for name, (normal, offset) in faces.items():
+        n = np.array(normal, dtype=float)
+        spread = (np.ones(3) - np.abs(n)) * rng.uniform(0.02, 0.18, (20, 3))
+        points = (-offset * n + spread + shift) * 1000  # in millimetres
+        csv = tmp_path / f"{name}.csv"
+        csv.write_text("X,Y,Z\n" + "\n".join(",".join(f"{v:.6f}" for v in p) for p in points))
+        out = rworld(
+            "measure",
+            name,
+            "-w",
+            "clical",
+            "--points",
+            str(csv),
+            "--unit",
+            "mm",
+            "--json",
+            url=server,
+        )
+        assert out.returncode == 0, out.stderr
+        assert json.loads(out.stdout)["n_points"] == 20
+    preview = rworld(
+        "calibrate", "block", "-w", "clical", "--features", "top,front,side", url=server
+    )
+    assert preview.returncode == 0 and "preview" in preview.stdout, preview.stderr
+    applied = json.loads(
+        rworld(
+            "calibrate",
+            "block",
+            "-w",
+            "clical",
+            "--features",
+            "top,front,side",
+            "--apply",
+            "--json",
+            url=server,
+        ).stdout
+    )
+    assert applied["applied"]
+    np.testing.assert_allclose(applied["pose"]["position"], shift, atol=1e-9)
+    history = json.loads(rworld("history", "block", "-w", "clical", "--json", url=server).stdout)
+    assert [h["action"] for h in history] == ["calibrate"]
+    assert "calibrate" in rworld("history", "block", "-w", "clical", url=server).stdout
+    reverted = rworld("revert", "block", "-w", "clical", url=server)
+    assert reverted.returncode == 0 and "nominal" in reverted.stdout

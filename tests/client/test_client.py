@@ -134,3 +134,36 @@ def test_devices_sensors_and_geometry_through_the_client(rw):
     solved = rw.solve_fixture(FIXTURE_EXAMPLE)
     assert solved["selected"] is not None and len(solved["solutions"]) == 2
     assert rw.check_fixture(FIXTURE_EXAMPLE)["zero_dimensional"] is True
+
+
+def test_calibration_and_the_change_feed_through_the_client(rw):
+    w = fresh_world(rw)
+    rw.create_node(w, "block", "object")
+    rw.create_node(w, "axis", "frame", "block", pose=T(0.1, 0.1, 0.1, (0.2, 0, 0)))
+    planes = {"top": ([0, 0, 1], -0.2), "front": ([-1, 0, 0], 0.0), "side": ([0, -1, 0], 0.0)}
+    rng = np.random.default_rng(8)
+    for name, (normal, offset) in planes.items():
+        rw.create_feature(w, "block", name, "plane", {"normal": normal, "offset": offset})
+        n = np.array(normal, dtype=float)
+        P = -offset * n + (np.ones(3) - np.abs(n)) * rng.uniform(0.02, 0.18, (12, 3))
+        m = rw.measure(w, name, P + [0.001, 0, 0], outside_point=-offset * n + n)
+        assert m["flags"] == []
+    assert [f["name"] for f in rw.features(w, "block")] == ["top", "front", "side"]
+    out = rw.calibrate(w, "block", planes, apply=True, requested_by="client")
+    np.testing.assert_allclose(out["pose"]["position"], [0.001, 0, 0], atol=1e-12)
+    T_block, sigma = rw.pose_covariance(w, "block")
+    assert sigma.shape == (6, 6)
+    assert rw.condition(w, "axis", "top", "C6")["remembered"]
+    assert rw.history(w, "block")[0]["requested_by"] == "client"
+    assert rw.revert(w, "block").pose[0, 3] == 0.0
+    events = list(rw.events(w, limit=5))
+    assert [(e["node"], e["action"]) for e in events] == [
+        ("block", "created"),
+        ("axis", "created"),
+        ("block", "calibrated"),
+        ("axis", "conditioned"),
+        ("block", "reverted"),
+    ]
+    calibrated_at = events[2]["revision"]
+    np.testing.assert_allclose(rw.pose_at(w, calibrated_at, "block"), T_block, atol=1e-15)
+    np.testing.assert_allclose(rw.pose_at(w, rw.world(w).revision, "block"), np.eye(4))
