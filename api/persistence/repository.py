@@ -50,9 +50,7 @@ def find_world(session: Session, name: str) -> WorldRecord:
 
 def world_revision(session: Session, name: str) -> tuple[int, int]:
     """(id, revision) of the world called ``name``: the cheap freshness check of a lookup."""
-    row = session.execute(
-        select(WorldRow.id, WorldRow.revision).where(WorldRow.name == name)
-    ).one_or_none()
+    row = session.execute(_WORLD_REVISION, {"world_name": name}).one_or_none()
     if row is None:
         raise NotFoundError(f"no world {name!r}; create it with POST /api/v1/worlds")
     return row[0], row[1]
@@ -71,6 +69,13 @@ _CLAIM_WORLD = (
         _WORLD_TABLE.c.created_at,
         _WORLD_TABLE.c.updated_at,
     )
+)
+
+
+# A lookup's freshness check: a Core statement compiled once (the ORM-enabled select
+# cost ten times the query itself).
+_WORLD_REVISION = select(_WORLD_TABLE.c.id, _WORLD_TABLE.c.revision).where(
+    _WORLD_TABLE.c.name == bindparam("world_name")
 )
 
 

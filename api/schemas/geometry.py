@@ -7,6 +7,7 @@ from typing import Any, Literal
 from pydantic import BaseModel, ConfigDict, Field
 
 from api.schemas.common import FiniteFloat, PoseOut, Strict, Vector3
+from rworld.calibration.fixture.examples import PAPER_EXAMPLE_1
 
 FeatureKind = Literal["plane", "line", "circle", "sphere", "cylinder", "point"]
 
@@ -88,28 +89,8 @@ class RegisterOut(BaseModel):
     covariance: list[list[float]] | None = None
 
 
-# Document 000, Example 1: two spheres of radius 1 resting 3 above the table, 4 apart.
-FIXTURE_EXAMPLE: dict[str, Any] = {
-    "known_plane": {"normal": [0, 0, 1], "offset": 0.0},
-    "elements": [
-        {"id": "s1", "type": "sphere", "radius": 1.0},
-        {"id": "s2", "type": "sphere", "radius": 1.0},
-    ],
-    "constraints": [
-        {"type": "distance", "between": ["s1", "known_plane"], "value": 3.0},
-        {"type": "distance", "between": ["s2", "known_plane"], "value": 3.0},
-        {"type": "distance", "between": ["s1", "s2"], "value": 4.0},
-    ],
-    "contacts": [
-        {"element": "s1", "probe": {"type": "point", "center": [1, 1, 4]}, "approach": [0, 0, -1]},
-        {"element": "s1", "probe": {"type": "sphere", "center": [2.25, 1, 3], "radius": 0.25}},
-        {
-            "element": "s2",
-            "probe": {"type": "line", "point": [2, 0, 0], "direction": [1, 0, 1], "radius": 0.0},
-        },
-    ],
-    "nominal": {"s2": {"center": [5, 1, 3]}},
-}
+# Document 000, Example 1, with the nominal position of sphere 2 that selects (5, 1, 3).
+FIXTURE_EXAMPLE: dict[str, Any] = {**PAPER_EXAMPLE_1, "nominal": {"s2": {"center": [5, 1, 3]}}}
 
 
 GeometryValue = Vector3 | FiniteFloat

@@ -65,6 +65,18 @@ class ChangeProbe:
         with self._lock:
             return int(self._connection.execute("PRAGMA data_version").fetchone()[0])
 
+    def revision(self, world_name: str) -> tuple[int, int, int] | None:
+        """(token, world id, revision) read together, or None (no such world, or no
+        probe): after a change, a few microseconds instead of a session and a query."""
+        if self._connection is None:
+            return None
+        with self._lock:
+            token = int(self._connection.execute("PRAGMA data_version").fetchone()[0])
+            row = self._connection.execute(
+                "SELECT id, revision FROM world WHERE name = ?", (world_name,)
+            ).fetchone()
+        return None if row is None else (token, int(row[0]), int(row[1]))
+
     def close(self) -> None:
         if self._connection is not None:
             self._connection.close()
@@ -93,8 +105,17 @@ class TreeCache:
             return None
         world_id, token = verified
         tree = self._trees.get(world_id)
-        if tree is None or self.probe.token() != token:
+        if tree is None:
             return None
+        if self.probe.token() == token:
+            return world_id, tree
+        # Something was committed: if it left this world at the cached revision (our own
+        # write, or another world's), the tree is still current. The token is read
+        # before the revision, so a commit in between only costs a re-check next time.
+        fresh = self.probe.revision(world_name)
+        if fresh is None or fresh[1] != world_id or fresh[2] != tree.revision:
+            return None
+        self._verified[world_name] = (world_id, fresh[0])
         return world_id, tree
 
     def mark_verified(self, world_name: str, world_id: int, token: int | None) -> None:
