@@ -6,7 +6,7 @@ from typing import Annotated, Any
 
 from fastapi import APIRouter, Query, Response, status
 
-from api.deps import CacheDep, SessionDep
+from api.deps import CacheDep, IfMatch, SessionDep
 from api.routers.nodes import ERRORS
 from api.schemas.calibration import (
     CalibrateRequest,
@@ -17,6 +17,7 @@ from api.schemas.calibration import (
     RevertRequest,
 )
 from api.services import calibration as service
+from api.services.nodes import Precondition
 from rworld.geometry.transforms import stack_points
 
 router = APIRouter(prefix="/worlds/{world}", tags=["calibration"])
@@ -110,7 +111,12 @@ def measurements(
     summary="A node's frame from its features' latest measurements (C1/C2); apply to correct",
 )
 def calibrate(
-    world: str, name: str, body: CalibrateRequest, session: SessionDep, cache: CacheDep
+    world: str,
+    name: str,
+    body: CalibrateRequest,
+    session: SessionDep,
+    cache: CacheDep,
+    if_match: IfMatch = None,
 ) -> dict[str, Any]:
     return service.calibrate(
         session,
@@ -123,6 +129,7 @@ def calibrate(
         body.apply,
         body.accept_flagged,
         body.requested_by,
+        Precondition(if_match),
     )
 
 
@@ -137,9 +144,16 @@ def calibrations(world: str, name: str, session: SessionDep, cache: CacheDep) ->
     summary="Put a node back at its nominal pose or an earlier calibration",
 )
 def revert(
-    world: str, name: str, body: RevertRequest, session: SessionDep, cache: CacheDep
+    world: str,
+    name: str,
+    body: RevertRequest,
+    session: SessionDep,
+    cache: CacheDep,
+    if_match: IfMatch = None,
 ) -> dict[str, Any]:
-    return service.revert(session, cache, world, name, body.to, body.requested_by)
+    return service.revert(
+        session, cache, world, name, body.to, body.requested_by, Precondition(if_match)
+    )
 
 
 @router.post(
@@ -148,10 +162,23 @@ def revert(
     summary="Move an auxiliary frame by the smallest motion meeting a condition (C3-C13)",
 )
 def condition(
-    world: str, name: str, body: ConditionRequest, session: SessionDep, cache: CacheDep
+    world: str,
+    name: str,
+    body: ConditionRequest,
+    session: SessionDep,
+    cache: CacheDep,
+    if_match: IfMatch = None,
 ) -> dict[str, Any]:
     return service.condition(
-        session, cache, world, name, body.feature, body.type, body.apply, body.source
+        session,
+        cache,
+        world,
+        name,
+        body.feature,
+        body.type,
+        body.apply,
+        body.source,
+        Precondition(if_match),
     )
 
 
@@ -161,9 +188,22 @@ def condition(
     summary="Locate a node from contacts on its features (document 000): preview or apply",
 )
 def locate(
-    world: str, name: str, body: LocateRequest, session: SessionDep, cache: CacheDep
+    world: str,
+    name: str,
+    body: LocateRequest,
+    session: SessionDep,
+    cache: CacheDep,
+    if_match: IfMatch = None,
 ) -> dict[str, Any]:
     problem = body.model_dump(exclude_none=True, exclude={"resting_on", "apply", "requested_by"})
     return service.locate(
-        session, cache, world, name, problem, body.resting_on, body.apply, body.requested_by
+        session,
+        cache,
+        world,
+        name,
+        problem,
+        body.resting_on,
+        body.apply,
+        body.requested_by,
+        Precondition(if_match),
     )

@@ -12,7 +12,7 @@ from api.persistence import repository as repo
 from api.persistence.calibration_repository import FeatureRecord, MeasurementRecord
 from api.persistence.mappers import flat_pose, pose_from_flat
 from api.schemas.common import pose_out
-from api.services.nodes import node_out
+from api.services.nodes import NO_PRECONDITION, Precondition, node_out
 from api.services.store import TreeCache, WorldView, reading, writing
 from api.services.worlds import as_utc
 from rworld.calibration.conditions import condition_frame
@@ -184,6 +184,7 @@ def calibrate(
     apply: bool,
     accept_flagged: bool,
     requested_by: str | None,
+    expect: Precondition = NO_PRECONDITION,
 ) -> dict[str, Any]:
     """A node's frame from the latest measurements of its features (C1/C2); with
     ``apply`` its pose relative to its parent is corrected (one transaction)."""
@@ -191,6 +192,7 @@ def calibrate(
     with bracket(session, cache, world) as view:
         tree = view.tree
         target = tree.node(node)
+        expect.check(target)
         pairs, used = [], {}
         flagged, missing, foreign, unusable = [], [], [], []
         for name in feature_names:
@@ -341,10 +343,12 @@ def revert(
     node: str,
     to: str | int,
     requested_by: str | None,
+    expect: Precondition = NO_PRECONDITION,
 ) -> dict[str, Any]:
     """Put a node back at its nominal pose or where an earlier record left it."""
     with writing(session, cache, world) as view:
         target = view.tree.node(node)
+        expect.check(target)
         if to == "nominal":
             pose = target.nominal_pose
         else:
@@ -427,12 +431,14 @@ def condition(
     ctype: str,
     apply: bool,
     source: str,
+    expect: Precondition = NO_PRECONDITION,
 ) -> dict[str, Any]:
     """Move an auxiliary frame by the smallest motion meeting condition ``ctype`` on a
     feature (document 001, section 5); applied, the frame remembers its condition."""
     bracket = writing if apply else reading
     with bracket(session, cache, world) as view:
         tree = view.tree
+        expect.check(tree.node(frame))
         feature = crepo.find_feature(session, view.world_id, feature_name)
         before = tree.world_pose(frame).copy()
         T_world_new, T_parent_new = _conditioned_pose(session, tree, frame, feature, ctype, source)
@@ -494,6 +500,7 @@ def locate(
     resting_on: str | None,
     apply: bool,
     requested_by: str | None,
+    expect: Precondition = NO_PRECONDITION,
 ) -> dict[str, Any]:
     """Locate a node from contacts on its features (document 000): every real solution
     of the contact set, the node's current model as the nominal that selects one, and
@@ -502,6 +509,7 @@ def locate(
     with bracket(session, cache, world) as view:
         tree = view.tree
         target = tree.node(node)
+        expect.check(target)
         T_world_node = tree.world_pose(node)
         named = {c["element"] for c in request.get("contacts", [])}
         for constraint in request.get("constraints", []):

@@ -410,3 +410,30 @@ def test_a_calibrated_pose_keeps_its_covariance_and_it_travels(client, cell):
     client.patch(f"{cell}/nodes/block", json={"pose": {"matrix": NOMINAL.tolist()}})
     after = client.get(f"{cell}/poses/block", params={"covariance": True}).json()
     assert np.allclose(after["covariance"], 0)
+
+
+def test_a_stale_if_match_is_412_for_calibrate_and_revert(client, cell):
+    measure_truth(client, cell)
+    etag = client.get(f"{cell}/nodes/block").headers["etag"]
+    client.post(
+        f"{cell}/nodes/block/calibrate",
+        json={"features": list(FACES), "apply": True},
+        headers={"If-Match": etag},
+    )
+    before = snapshot(client, cell)
+    stale = {"If-Match": etag}
+    assert_problem(
+        client.post(
+            f"{cell}/nodes/block/calibrate",
+            headers=stale,
+            json={"features": list(FACES), "apply": True},
+        ),
+        412,
+        "stale_version",
+    )
+    assert_problem(
+        client.post(f"{cell}/nodes/block/revert", json={"to": "nominal"}, headers=stale),
+        412,
+        "stale_version",
+    )
+    assert snapshot(client, cell) == before
