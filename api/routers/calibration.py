@@ -101,8 +101,9 @@ def measurements(
     session: SessionDep,
     cache: CacheDep,
     points: Annotated[bool, Query(description="Include the raw probe points")] = False,
+    limit: Annotated[int | None, Query(ge=1, description="Only the newest so many")] = None,
 ) -> list[Any]:
-    return service.list_measurements(session, cache, world, feature, points)
+    return service.list_measurements(session, cache, world, feature, points, limit)
 
 
 @router.post(

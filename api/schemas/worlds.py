@@ -23,6 +23,9 @@ class WorldOut(BaseModel):
     node_count: int
     created_at: datetime
     updated_at: datetime
+    last_event: int | None = Field(
+        default=None, description="The newest change-feed event id (resume the feed after it)."
+    )
 
 
 class WorldList(BaseModel):

@@ -163,13 +163,19 @@ def add_measurement(
 
 
 def list_measurements(
-    session: Session, cache: TreeCache, world: str, name: str, with_points: bool
+    session: Session,
+    cache: TreeCache,
+    world: str,
+    name: str,
+    with_points: bool,
+    limit: int | None = None,
 ) -> list[dict[str, Any]]:
+    """A feature's measurements, newest first (``limit`` of them)."""
     with reading(session, cache, world) as view:
         feature = crepo.find_feature(session, view.world_id, name)
         return [
             measurement_out(feature, m, with_points)
-            for m in crepo.measurements(session, feature.id, with_points)
+            for m in crepo.measurements(session, feature.id, with_points, limit)
         ]
 
 

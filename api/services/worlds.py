@@ -42,7 +42,9 @@ def list_worlds(session: Session) -> list[dict[str, Any]]:
 
 def get_world(session: Session, name: str) -> dict[str, Any]:
     world = repo.find_world(session, name)
-    return world_out(world, repo.count_nodes(session, world.id))
+    out = world_out(world, repo.count_nodes(session, world.id))
+    out["last_event"] = repo.last_change_id(session, world.id)
+    return out
 
 
 def delete_world(session: Session, cache: TreeCache, name: str) -> None:

@@ -55,6 +55,7 @@ def test_viewer_shows_the_cell_and_follows_changes(browser, tmp_path: Path):
         assert page.evaluate("window.rworldViewer.drawn()") == 8
         assert page.is_hidden("#no-webgl"), "WebGL did not start in headless Chromium"
         revision = int(page.text_content("#revision") or "0")
+        page.wait_for_function("window.rworldViewer.live()", timeout=10_000)  # the feed
 
         move = {"pose": {"position": [0.6, 0.4, 0.9], "quaternion": [0, 0, 0, 1]}}
         httpx.put(f"{base}/api/v1/worlds/demo/nodes/part/pose", json=move).raise_for_status()
@@ -72,6 +73,20 @@ def test_viewer_shows_the_cell_and_follows_changes(browser, tmp_path: Path):
             "document.getElementById('node-count').textContent === '9'", timeout=10_000
         )
         assert page.locator(".tree span[data-name=camera]").count() == 1
+
+        # A measurement: its probe points appear, coloured by residual.
+        feature = {
+            "name": "top",
+            "kind": "plane",
+            "nominal": {"normal": [0, 0, 1], "offset": -0.04},
+        }
+        httpx.post(f"{base}/api/v1/worlds/demo/nodes/fixture/features", json=feature)
+        points = [[0.3 + 0.02 * i, 0.1 + 0.01 * (i % 3), 0.79 + 1e-5 * (i % 2)] for i in range(8)]
+        httpx.post(
+            f"{base}/api/v1/worlds/demo/features/top/measurements", json={"points": points}
+        ).raise_for_status()
+        page.wait_for_function("window.rworldViewer.probes() === 8", timeout=10_000)
+        assert "µm" in (page.text_content("#residual-scale") or "")
 
         ARTIFACTS.mkdir(parents=True, exist_ok=True)
         page.screenshot(path=str(ARTIFACTS / "viewer.png"))

@@ -27,7 +27,8 @@ const camera = new THREE.PerspectiveCamera(45, 1, 0.001, 1000);
 camera.up.set(0, 0, 1);
 const current = new THREE.Group();
 const nominal = new THREE.Group();
-scene.add(current, nominal);
+const probes = new THREE.Group();
+scene.add(current, nominal, probes);
 scene.add(new THREE.HemisphereLight(0xffffff, 0x8899aa, 2.2));
 let controls = null;
 let grid = null;
@@ -166,6 +167,39 @@ function drawScene(nodes, reframe) {
   render();
 }
 
+// Each feature's latest measurement: its probe points (world frame) coloured by the size
+// of their residual, green (0) to red (the largest of all).
+async function drawResiduals() {
+  clear(probes);
+  state.probeCount = 0;
+  if (!$("show-residuals").checked) { render(); return; }
+  const w = encodeURIComponent(state.world);
+  const features = await getJSON(`/worlds/${w}/features`);
+  const measured = features.filter((f) => f.latest_measurement && f.latest_measurement.measured);
+  const sets = await Promise.all(measured.map((f) =>
+    getJSON(`/worlds/${w}/features/${encodeURIComponent(f.name)}/measurements?points=true&limit=1`)));
+  const largest = Math.max(1e-12, ...sets.flatMap(([m]) => m.residuals.map(Math.abs)));
+  for (const [m] of sets) {
+    const positions = [];
+    const colours = [];
+    m.points.forEach((p, i) => {
+      positions.push(...p);
+      const t = Math.min(1, Math.abs(m.residuals[i] ?? 0) / largest);
+      colours.push(t, 1 - t, 0.1);
+    });
+    const geometry = new THREE.BufferGeometry();
+    geometry.setAttribute("position", new THREE.Float32BufferAttribute(positions, 3));
+    geometry.setAttribute("color", new THREE.Float32BufferAttribute(colours, 3));
+    const material = new THREE.PointsMaterial({ size: 6, sizeAttenuation: false,
+                                                vertexColors: true });
+    probes.add(new THREE.Points(geometry, material));
+    state.probeCount += m.points.length;
+  }
+  $("residual-scale").textContent = sets.length
+    ? `residuals: green 0 … red ${(largest * 1e6).toFixed(1)} µm` : "";
+  render();
+}
+
 // ---------------------------------------------------------------- the tree panel
 function drawTree(nodes) {
   const children = new Map();
@@ -217,14 +251,33 @@ async function loadWorld(reframe) {
     getJSON(`/worlds/${encodeURIComponent(state.world)}`),
     getJSON(`/worlds/${encodeURIComponent(state.world)}/nodes`),
   ]);
+  if (reframe || !feed) follow(state.world, world.last_event ?? 0);
   state.revision = world.revision;
   state.nodes = nodes;
   $("node-count").textContent = String(nodes.length);
   $("revision").textContent = String(world.revision);
   drawTree(nodes);
   drawScene(nodes, reframe);
+  await drawResiduals();
   if (state.selected) select(state.selected);
   document.body.dataset.revision = String(world.revision);
+}
+
+// Live updates from the change feed (server-sent events); polling stays as a fallback.
+const ACTIONS = ["created", "changed", "moved", "attached", "detached", "edited", "deleted",
+                 "joints", "calibrated", "reverted", "conditioned", "rederived", "located"];
+let feed = null;
+let pending = null;
+
+function follow(world, lastEvent) {
+  if (feed) feed.close();
+  feed = new EventSource(`${API}/worlds/${encodeURIComponent(world)}/events?after=${lastEvent}`);
+  const refresh = () => {
+    clearTimeout(pending);
+    pending = setTimeout(() => loadWorld(false).catch(() => {}), 50); // one redraw per burst
+  };
+  for (const action of ACTIONS) feed.addEventListener(action, refresh);
+  feed.onerror = () => { $("status").textContent = "live updates paused; polling"; };
 }
 
 async function poll() {
@@ -262,12 +315,18 @@ async function start() {
   for (const id of ["show-nominal", "show-axes"]) {
     $(id).addEventListener("change", () => drawScene(state.nodes, false));
   }
+  $("show-residuals").addEventListener("change", () => drawResiduals());
   document.body.dataset.ready = "true";
   setTimeout(poll, POLL_MS);
 }
 
 // For tests and the curious: what is drawn, from the browser's console.
-window.rworldViewer = { state, scene, camera, drawn: () => current.children.length };
+window.rworldViewer = {
+  state, scene, camera,
+  drawn: () => current.children.length,
+  live: () => feed !== null && feed.readyState === EventSource.OPEN,
+  probes: () => state.probeCount || 0,
+};
 
 start().catch((error) => {
   $("status").textContent = `viewer failed to start: ${error.message}`;
