@@ -22,6 +22,9 @@ A cell file says what the cell is *designed* to be::
 row-major) or a ``position`` with a ``quaternion`` [x, y, z, w] or ``euler``
 angles with an explicit SciPy ``sequence`` ("xyz" extrinsic, "XYZ" intrinsic).
 ``current_pose`` (same forms) records a calibrated pose that differs from it.
+``features`` lists a node's features by name: ``{kind, nominal, tolerance}`` with the
+nominal geometry in the node's frame (API.md's canonical forms, lengths in the file's
+unit). Devices carry their chain (``joints``, ``links``, ``tcps``) in metres and radians.
 
 :func:`load_cell` parses and validates a file, naming the line and column of
 every mistake; :func:`plan` compares a world of the file with the service's and
@@ -35,6 +38,7 @@ from __future__ import annotations
 import difflib
 from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass, field
+from pathlib import Path as FilePath
 from typing import Any
 
 import numpy as np
@@ -44,7 +48,9 @@ from scipy.spatial.transform import Rotation
 from rworld.client import Client, Node, node_body
 from rworld.errors import InputError, NotFoundError
 from rworld.geometry import transforms as tf
+from rworld.geometry.features import FEATURE_TYPES, feature_from_dict
 from rworld.model.devices import part_name
+from rworld.model.kinematics import chain_to_dict
 from rworld.model.nodes import (
     WORLD,
     NodeKind,
@@ -52,16 +58,20 @@ from rworld.model.nodes import (
     properties_from_dict,
     property_names,
 )
+from rworld.model.urdf import chain_from_urdf
 
 FORMAT_VERSION = 1
 LENGTH_UNITS = {"m": 1.0, "mm": 1e-3}
 ANGLE_UNITS = {"rad": 1.0, "deg": np.pi / 180.0}
-STRUCTURAL_KEYS = {"kind", "parent", "affixment", "pose", "current_pose"}
+STRUCTURAL_KEYS = {"kind", "parent", "affixment", "pose", "current_pose", "features", "urdf"}
+# Canonical feature fields that are lengths (scaled by the file's unit); the rest are unit vectors.
+FEATURE_LENGTHS = {"offset", "point", "center", "radius"}
 # Properties the service keeps for itself: a device's links, a frame's condition.
 SERVICE_KEPT = {"part_of", "condition"}
 # Property fields measured in the file's length unit (the rest are SI: kg, kg·m², counts).
 LENGTH_FIELDS = {"center_of_mass", "range"}
 BOX_FIELDS = {"bounding_box", "box"}
+FEATURE_KINDS = set(FEATURE_TYPES)
 POSE_TOLERANCE = 1e-12  # metres (and radians, through the matrix entries): "unchanged"
 
 
@@ -152,6 +162,28 @@ SCHEMA: dict[str, Any] = {
                     "maxItems": 2,
                 },
                 "segments": {"type": "integer", "minimum": 1},
+                "joints": {"type": "array", "items": {"type": "object"}},
+                "links": {"type": "array", "items": {"type": "object"}},
+                "tcps": {"type": "array", "items": {"type": "object"}},
+                "base": {"type": "array"},
+                "base_link": {"type": "string"},
+                "urdf": {"type": "string", "description": "A URDF file, relative to the cell file"},
+                "joint_values": {"type": "array", "items": {"type": "number"}},
+                "features": {
+                    "type": "object",
+                    "additionalProperties": {
+                        "type": "object",
+                        "additionalProperties": False,
+                        "required": ["kind", "nominal"],
+                        "properties": {
+                            "kind": {
+                                "enum": ["plane", "line", "point", "circle", "sphere", "cylinder"]
+                            },
+                            "nominal": {"type": "object"},
+                            "tolerance": {"type": "number", "exclusiveMinimum": 0},
+                        },
+                    },
+                },
             },
         },
     },
@@ -185,6 +217,8 @@ class NodeSpec:
     current_pose: np.ndarray | None
     properties: dict[str, Any]
     line: int = 0
+    #: Features of the node: name -> {"kind", "nominal" (canonical, SI), "tolerance"}.
+    features: dict[str, dict[str, Any]] = field(default_factory=dict)
 
 
 @dataclass
@@ -391,6 +425,10 @@ def _node(doc: _Marked, path: Path, name: str, value: Any, units: tuple[float, f
         else None
     )
     properties = {k: v for k, v in spec.items() if k not in STRUCTURAL_KEYS}
+    if "urdf" in spec:
+        if kind is not NodeKind.DEVICE:
+            raise doc.error(path + ("urdf",), f"only a device takes a urdf, not a {kind.value}")
+        properties.update(_urdf_chain(doc, path + ("urdf",), spec["urdf"]))
     try:  # the domain's own validation, and its canonical form (defaults filled in)
         canonical = properties_from_dict(kind, _scale_lengths(properties, units[0])).to_dict()
     except (InputError, TypeError, ValueError) as exc:
@@ -399,7 +437,55 @@ def _node(doc: _Marked, path: Path, name: str, value: Any, units: tuple[float, f
         where = path + (field_name,) if field_name in properties else path
         raise doc.error(where, f"node {name!r}: {exc}") from None
     properties = {k: v for k, v in canonical.items() if v is not None}
-    return NodeSpec(name, kind.value, parent, affixment, pose, current, properties, doc.line(path))
+    features = _features(doc, path + ("features",), spec.get("features"), units[0])
+    return NodeSpec(
+        name, kind.value, parent, affixment, pose, current, properties, doc.line(path), features
+    )
+
+
+def _urdf_chain(doc: _Marked, path: Path, value: Any) -> dict[str, Any]:
+    """A device's chain from a URDF file named relative to the cell file."""
+    if not isinstance(value, str):
+        raise doc.error(path, "urdf must be the path of a URDF file (relative to this file)")
+    file = FilePath(doc.source).parent / value
+    try:
+        text = file.read_text(encoding="utf-8")
+    except OSError as exc:
+        raise doc.error(path, f"cannot read the URDF {str(file)!r}: {exc.strerror}") from None
+    try:
+        return chain_to_dict(chain_from_urdf(text))
+    except InputError as exc:
+        raise doc.error(path, f"URDF {value!r}: {exc}") from None
+
+
+def _features(doc: _Marked, path: Path, value: Any, length: float) -> dict[str, dict[str, Any]]:
+    """A node's features: name -> {kind, nominal: canonical geometry (SI), tolerance}."""
+    if value is None:
+        return {}
+    out = {}
+    for name, item in _mapping(doc, path, value, "features").items():
+        where = path + (name,)
+        item = _mapping(doc, where, item, f"feature {name!r}")
+        _check_keys(doc, where, item, ["kind", "nominal", "tolerance"])
+        kind = item.get("kind")
+        if kind not in FEATURE_KINDS:
+            raise doc.error(
+                where + ("kind",), f"feature {name!r}: kind must be one of {sorted(FEATURE_KINDS)}"
+            )
+        nominal = _mapping(doc, where + ("nominal",), item.get("nominal"), "nominal")
+        scaled = {
+            k: (np.asarray(v, dtype=float) * length).tolist() if k in FEATURE_LENGTHS else v
+            for k, v in nominal.items()
+        }
+        try:
+            canonical = feature_from_dict(kind, scaled).to_dict()
+        except InputError as exc:
+            raise doc.error(where + ("nominal",), f"feature {name!r}: {exc}") from None
+        tolerance = item.get("tolerance")
+        if tolerance is not None:
+            tolerance = float(tolerance) * length
+        out[str(name)] = {"kind": kind, "nominal": canonical, "tolerance": tolerance}
+    return out
 
 
 def load_cell(text: str, source: str = "cell.yaml") -> Cell:
@@ -527,7 +613,11 @@ def _same_value(a: Any, b: Any) -> bool:
     return bool(a == b)
 
 
-def plan(world: WorldSpec, current: Iterable[Node] | None) -> list[Action]:
+def plan(
+    world: WorldSpec,
+    current: Iterable[Node] | None,
+    current_features: Mapping[str, Mapping[str, Any]] | None = None,
+) -> list[Action]:
     """The changes that make the service's world match ``world``.
 
     ``current`` is the service's nodes (None when the world does not exist yet).
@@ -619,12 +709,54 @@ def plan(world: WorldSpec, current: Iterable[Node] | None) -> list[Action]:
                     "edit", world.name, spec.name, f"update {spec.name}: {', '.join(changes)}", edit
                 )
             )
+    actions += _feature_actions(world, current_features or {})
     # A device's links and TCPs are not in the file: they come and go with the device.
     extra = [n for n in have if n not in world.nodes and not have[n].properties.get("part_of")]
     depth = {n: _depth(have, n) for n in extra}
     for name in sorted(extra, key=lambda n: -depth[n]):
         actions.append(Action("delete", world.name, name, f"delete {have[name].kind} {name}"))
     return actions
+
+
+def _feature_actions(world: WorldSpec, have: Mapping[str, Mapping[str, Any]]) -> list[Action]:
+    """New features are created; a feature whose nominal differs cannot be edited in
+    place (its measurements refer to it). Features the file lacks are left alone."""
+    actions = []
+    for spec in parents_first(world.nodes.values(), device_part_owners(world)):
+        for name, feature in spec.features.items():
+            existing = have.get(name)
+            if existing is None:
+                actions.append(
+                    Action(
+                        "feature",
+                        world.name,
+                        spec.name,
+                        f"add {feature['kind']} feature {name} to {spec.name}",
+                        {"name": name, **feature},
+                    )
+                )
+                continue
+            same = (
+                existing["node"] == spec.name
+                and existing["kind"] == feature["kind"]
+                and _same_value(existing["nominal"], feature["nominal"])
+                and _same_value(existing.get("tolerance"), feature["tolerance"])
+            )
+            if not same:
+                raise CellFileError(
+                    f"line {spec.line}: feature {name!r} differs from the service's; a "
+                    "feature cannot change in place (its measurements refer to it): delete "
+                    "it in the service first, or give the new one another name"
+                )
+    return actions
+
+
+def current_features(client: Client, world: str) -> dict[str, dict[str, Any]]:
+    """The service's features of ``world`` by name (empty if the world does not exist)."""
+    try:
+        return {f["name"]: f for f in client.features(world)}
+    except NotFoundError:
+        return {}
 
 
 def _depth(nodes: Mapping[str, Node], name: str) -> int:
@@ -688,6 +820,11 @@ def apply_plan(
                 pose=edit.pop("pose", None),
                 **edit,
             )
+        elif action.op == "feature":
+            f = action.payload
+            client.create_feature(
+                action.world, str(action.node), f["name"], f["kind"], f["nominal"], f["tolerance"]
+            )
         elif action.op == "joints":
             client.set_joints(action.world, str(action.node), action.payload["values"])
         elif action.op == "delete":
@@ -715,8 +852,17 @@ def _pose_yaml(T: np.ndarray) -> dict[str, Any]:
     return {"matrix": [[float(x) for x in row] for row in T]}
 
 
-def world_as_dict(nodes: Iterable[Node]) -> dict[str, Any]:
+def world_as_dict(
+    nodes: Iterable[Node], features: Iterable[Mapping[str, Any]] = ()
+) -> dict[str, Any]:
     """The ``nodes:`` mapping of a world, parents first, poses exact (matrices, SI)."""
+    by_node: dict[str, dict[str, Any]] = {}
+    for f in features:
+        by_node.setdefault(f["node"], {})[f["name"]] = {
+            "kind": f["kind"],
+            "nominal": f["nominal"],
+            **({"tolerance": f["tolerance"]} if f.get("tolerance") is not None else {}),
+        }
     by_name = {n.name: n for n in nodes if not n.properties.get("part_of")}
     children: dict[str, list[str]] = {}
     for n in by_name.values():
@@ -741,6 +887,8 @@ def world_as_dict(nodes: Iterable[Node]) -> dict[str, Any]:
         if not _close(n.pose, n.nominal_pose):
             entry["current_pose"] = _pose_yaml(n.pose)
         entry.update({k: v for k, v in n.properties.items() if k not in SERVICE_KEPT})
+        if n.name in by_node:
+            entry["features"] = by_node[n.name]
         out[n.name] = entry
     return {"nodes": out}
 
@@ -750,7 +898,7 @@ def export_cell(client: Client, worlds: Iterable[str]) -> str:
     body = {
         "version": FORMAT_VERSION,
         "units": {"length": "m", "angle": "rad"},
-        "worlds": {w: world_as_dict(client.nodes(w)) for w in worlds},
+        "worlds": {w: world_as_dict(client.nodes(w), client.features(w)) for w in worlds},
     }
     header = "# rworld cell file: exported; applies with no changes (rworld apply FILE)\n"
     return header + yaml.dump(body, Dumper=_FlowDumper, sort_keys=False, allow_unicode=True)

@@ -108,7 +108,7 @@ def cmd_apply(args: argparse.Namespace) -> int:
     from rich.console import Console
     from rich.progress import Progress
 
-    from rworld.cells import apply_plan, current_nodes, load_cell, plan
+    from rworld.cells import apply_plan, current_features, current_nodes, load_cell, plan
 
     path = Path(args.file)
     try:
@@ -121,7 +121,8 @@ def cmd_apply(args: argparse.Namespace) -> int:
     report: dict[str, list[str]] = {}
     with _client(args) as client:
         plans = {
-            name: plan(world, current_nodes(client, name)) for name, world in cell.worlds.items()
+            name: plan(world, current_nodes(client, name), current_features(client, name))
+            for name, world in cell.worlds.items()
         }
         for name, actions in plans.items():
             report[name] = [a.describe for a in actions]
@@ -318,6 +319,8 @@ def read_points(path: Path) -> Any:
     """Probe points from a CSV or whitespace file of X Y Z columns (the plain export of
     coordinate measuring software); a header line and extra columns are ignored."""
     import numpy as np
+    from rich.console import Console
+    from rich.progress import track
 
     from rworld.errors import InputError
 
@@ -326,7 +329,15 @@ def read_points(path: Path) -> Any:
         lines = path.read_text(encoding="utf-8").splitlines()
     except OSError as exc:
         raise InputError(f"cannot read {path}: {exc.strerror}") from None
-    for number, line in enumerate(lines, 1):
+    numbered = track(
+        enumerate(lines, 1),
+        total=len(lines),
+        description=f"reading {path.name}",
+        disable=len(lines) < 50_000,  # a bar only where reading takes a while
+        transient=True,
+        console=Console(stderr=True),
+    )
+    for number, line in numbered:
         fields = line.replace(",", " ").replace(";", " ").split()
         if not fields or fields[0].startswith("#"):
             continue

@@ -7,6 +7,7 @@ from importlib import resources
 from sqlalchemy.orm import Session
 
 from api.persistence import repository as repo
+from api.services import calibration
 from api.services import nodes as node_service
 from api.services import worlds as world_service
 from api.services.store import TreeCache
@@ -39,5 +40,17 @@ def seed_if_empty(session: Session, cache: TreeCache) -> list[str]:
             for spec in parents_first(world.nodes.values())
         ]
         node_service.create_nodes(session, cache, world.name, nodes)
+        for spec in world.nodes.values():
+            for name, feature in spec.features.items():
+                calibration.create_feature(
+                    session,
+                    cache,
+                    world.name,
+                    spec.name,
+                    name,
+                    feature["kind"],
+                    feature["nominal"],
+                    feature["tolerance"],
+                )
         created.append(world.name)
     return created

@@ -34,6 +34,11 @@ worlds:
         pose: {position: [300, 100, 750], euler: {sequence: xyz, angles: [0, 0, 15]}}
         mass: 8
         bounding_box: {center: [0, 0, 20], size: [300, 200, 40]}
+        features:
+          fixture-top: {kind: plane, nominal: {normal: [0, 0, 1], offset: -40}, tolerance: 0.02}
+          fixture-front: {kind: plane, nominal: {normal: [-1, 0, 0], offset: -150}}
+          fixture-side: {kind: plane, nominal: {normal: [0, -1, 0], offset: -100}}
+          locating-pin: {kind: cylinder, nominal: {point: [-120, 70, 40], direction: [0, 0, 1], radius: 4}}
       fixture-origin:
         kind: frame
         parent: fixture

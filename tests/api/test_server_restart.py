@@ -61,6 +61,13 @@ def test_a_first_run_serves_the_demo_cell_once(tmp_path: Path):
     with running_server(db_url, demo=True) as base, httpx.Client(base_url=base) as http:
         worlds = http.get("/api/v1/worlds").json()["worlds"]
         assert [w["name"] for w in worlds] == ["demo"] and worlds[0]["node_count"] == 8
+        features = http.get("/api/v1/worlds/demo/nodes/fixture/features").json()
+        assert [f["name"] for f in features] == [
+            "fixture-top",
+            "fixture-front",
+            "fixture-side",
+            "locating-pin",
+        ]
         grasp = http.get("/api/v1/worlds/demo/poses/grasp").json()["pose"]
         assert grasp["position"][2] == pytest.approx(0.75 + 0.04 + 0.03, abs=1e-12)
         http.delete("/api/v1/worlds/demo/nodes/grasp").raise_for_status()

@@ -15,6 +15,7 @@ from rworld.cells import (
     SCHEMA,
     CellFileError,
     apply_plan,
+    current_features,
     current_nodes,
     export_cell,
     load_cell,
@@ -76,7 +77,7 @@ def apply_text(rw: Client, text: str) -> list[str]:
     cell = load_cell(text)
     done = []
     for world in cell.worlds.values():
-        actions = plan(world, current_nodes(rw, world.name))
+        actions = plan(world, current_nodes(rw, world.name), current_features(rw, world.name))
         apply_plan(rw, world, actions)
         done += [a.describe for a in actions]
     return done
@@ -232,3 +233,57 @@ def test_a_device_and_a_part_it_holds(rw, world):
     millimetres = text.replace("units: {length: m, angle: rad}", "units: {length: mm, angle: deg}")
     with pytest.raises(CellFileError, match="metres and radians"):
         load_cell(millimetres)
+
+
+FEATURE_CELL = """\
+version: 1
+units: {length: mm, angle: deg}
+worlds:
+  {world}:
+    nodes:
+      fixture:
+        kind: object
+        pose: {position: [1000, 0, 750], quaternion: [0, 0, 0, 1]}
+        features:
+          top: {kind: plane, nominal: {normal: [0, 0, 1], offset: -40}, tolerance: 0.05}
+          pin: {kind: cylinder, nominal: {point: [10, 20, 0], direction: [0, 0, 1], radius: 4}}
+"""
+
+
+def test_features_in_cell_files(rw, world):
+    text = FEATURE_CELL.replace("{world}", world)
+    assert apply_text(rw, text) == [
+        f"create world {world}",
+        "create object fixture under world",
+        "add plane feature top to fixture",
+        "add cylinder feature pin to fixture",
+    ]
+    top = {f["name"]: f for f in rw.features(world)}["top"]
+    assert top["nominal"]["offset"] == pytest.approx(-0.04) and top["tolerance"] == 5e-5
+    assert apply_text(rw, text) == []
+    exported = export_cell(rw, [world])
+    jsonschema.validate(yaml.safe_load(exported), SCHEMA)
+    assert apply_text(rw, exported) == [] and export_cell(rw, [world]) == exported
+    with pytest.raises(CellFileError, match="cannot change in place"):
+        apply_text(rw, text.replace("offset: -40", "offset: -41"))
+    with pytest.raises(CellFileError, match="kind must be one of"):
+        load_cell(text.replace("kind: cylinder", "kind: cone"))
+
+
+def test_a_device_from_a_urdf_file_named_in_the_cell(rw, world, tmp_path):
+    from tests.api.test_devices import URDF
+
+    (tmp_path / "two.urdf").write_text(URDF)
+    cell = tmp_path / "cell.yaml"
+    cell.write_text(
+        f"version: 1\nworlds:\n  {world}:\n    nodes:\n"
+        "      two: {kind: device, urdf: two.urdf, joint_values: [0.5, 0.1]}\n"
+    )
+    spec = load_cell(cell.read_text(), source=str(cell))
+    actions = plan(spec.worlds[world], current_nodes(rw, world), current_features(rw, world))
+    apply_plan(rw, spec.worlds[world], actions)
+    assert rw.device(world, "two")["dof"] == 2
+    np.testing.assert_allclose(rw.joints(world, "two"), [0.5, 0.1])
+    cell.write_text(cell.read_text().replace("two.urdf", "missing.urdf"))
+    with pytest.raises(CellFileError, match="cannot read the URDF"):
+        load_cell(cell.read_text(), source=str(cell))
