@@ -2,10 +2,15 @@
 
 from __future__ import annotations
 
+import pytest
 from fastapi.testclient import TestClient
 
 from api.main import create_app
 from api.services import nodes as service
+from tests.conftest import POSTGRES
+
+# The change probe (PRAGMA data_version) is SQLite's; on PostgreSQL every lookup checks.
+sqlite_only = pytest.mark.skipif(bool(POSTGRES), reason="the change probe is SQLite's")
 
 MOVE = {"pose": {"position": [1.0, 2.0, 3.0], "quaternion": [0, 0, 0, 1]}}
 
@@ -22,6 +27,7 @@ def seed(client: TestClient) -> None:
         client.post("/api/v1/worlds/cell/nodes", json=body).raise_for_status()
 
 
+@sqlite_only
 def test_cached_answer_equals_the_database_answer(client):
     seed(client)
     slow = client.get("/api/v1/worlds/cell/poses/c", params={"relative_to": "a"}).json()
@@ -32,6 +38,7 @@ def test_cached_answer_equals_the_database_answer(client):
     assert client.get("/api/v1/worlds/cell/poses/c", params={"relative_to": "a"}).json() == slow
 
 
+@sqlite_only
 def test_a_write_by_another_process_is_seen_by_the_next_lookup(settings):
     with TestClient(create_app(settings)) as one, TestClient(create_app(settings)) as two:
         seed(one)
