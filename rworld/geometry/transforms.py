@@ -204,11 +204,6 @@ def compose(*poses: ArrayLike) -> Array:
     return np.array(out, dtype=float)
 
 
-def relative(T_w_a: ArrayLike, T_w_b: ArrayLike) -> Array:
-    """``T_a_b`` from the world poses of a and b: ``inv(T_w_a) @ T_w_b``."""
-    return invert(T_w_a) @ np.asarray(T_w_b, dtype=float)
-
-
 def transform_points(T_a_b: ArrayLike, P_b: ArrayLike) -> Array:
     """Points (N, 3) in frame b to frame a; a single point (3,) gives (3,)."""
     T_a_b = np.asarray(T_a_b, dtype=float)
@@ -227,11 +222,6 @@ def rotation_angle(T: ArrayLike) -> float:
     R = np.asarray(T, dtype=float)[:3, :3]
     cos = np.clip((np.trace(R) - 1.0) / 2.0, -1.0, 1.0)
     return float(np.arccos(cos))
-
-
-def poses_close(T1: ArrayLike, T2: ArrayLike, atol: float = 1e-9) -> bool:
-    """Whether two poses agree entry by entry to ``atol``."""
-    return bool(np.allclose(np.asarray(T1), np.asarray(T2), rtol=0.0, atol=atol))
 
 
 def matrix_rows(T: ArrayLike) -> list[list[float]]:

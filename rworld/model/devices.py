@@ -11,8 +11,6 @@ when the joints move (document 001, sections 2-4).
 
 from __future__ import annotations
 
-from collections.abc import Sequence
-
 import numpy as np
 from numpy.typing import ArrayLike
 
@@ -25,7 +23,7 @@ from rworld.model.nodes import (
     FrameProperties,
     NodeKind,
 )
-from rworld.model.tree import Node, WorldTree, is_part
+from rworld.model.tree import Node, WorldTree
 
 
 def part_name(device: str, part: str) -> str:
@@ -120,18 +118,3 @@ def joint_values(tree: WorldTree, device: str) -> tuple[float, ...]:
     props = node.properties
     assert isinstance(props, DeviceProperties)
     return props.joint_values
-
-
-def tcp_node(tree: WorldTree, device: str, tcp: str | None) -> str:
-    """The node of a device's TCP (the last link's node for None)."""
-    node = tree.node(device)
-    chain = device_chain(node)
-    if tcp is None:
-        return part_name(device, chain.links[-1].name)
-    chain.tcp(tcp)
-    return part_name(device, tcp)
-
-
-def part_names(tree: WorldTree, device: str) -> Sequence[str]:
-    """The link and TCP nodes of ``device``, parents first."""
-    return [n for n in tree.descendants(device) if is_part(tree.node(n), device)]

@@ -429,7 +429,7 @@ class WorldTree:
         ]
         if kids and not cascade:
             raise HasChildrenError(
-                f"{name!r} has {len(kids)} children ({', '.join(list(kids)[:5])}"
+                f"{name!r} has {len(kids)} nodes affixed below it ({', '.join(list(kids)[:5])}"
                 f"{', ...' if len(kids) > 5 else ''}); detach or delete them first, or delete "
                 "with cascade=true",
                 children=list(kids),

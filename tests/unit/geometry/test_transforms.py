@@ -86,3 +86,10 @@ def test_quaternion_from_rotation_matches_scipy_on_every_branch():
         if abs(reference[3]) < 1e-12:  # w = 0: q and -q are both canonical
             ours = ours * np.sign(ours @ reference)
         np.testing.assert_allclose(ours, reference, atol=1e-12)
+
+
+def test_compose_is_the_product_outer_to_inner():
+    rng = np.random.default_rng(6)
+    A, B, C = (random_pose(rng) for _ in range(3))
+    np.testing.assert_allclose(tf.compose(A, B, C), A @ B @ C, atol=1e-14)
+    np.testing.assert_array_equal(tf.compose(), np.eye(4))
