@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import logging
 import uuid
 from typing import Any
@@ -13,6 +14,7 @@ from fastapi.responses import JSONResponse
 from sqlalchemy.exc import IntegrityError
 from starlette.exceptions import HTTPException as StarletteHTTPException
 
+from api.schemas.common import Problem
 from rworld.errors import (
     ConflictError,
     InputError,
@@ -92,6 +94,25 @@ async def on_validation_error(request: Request, exc: Exception) -> JSONResponse:
 
 async def on_http_error(request: Request, exc: Exception) -> JSONResponse:
     assert isinstance(exc, StarletteHTTPException)
+    if exc.status_code == 400 and exc.__cause__ is not None:
+        # FastAPI could not read the body (e.g. bytes that are not UTF-8): it says 400
+        # "There was an error parsing the body"; malformed JSON is a 422 like the rest.
+        errors = [
+            {
+                "loc": ["body"],
+                "msg": f"the body is not JSON text ({type(exc.__cause__).__name__}: "
+                f"{exc.__cause__}); send UTF-8 JSON",
+                "type": "json_invalid",
+            }
+        ]
+        return problem(
+            422,
+            "Invalid request",
+            describe_validation_errors(errors),
+            "validation_error",
+            request.url.path,
+            errors=errors,
+        )
     codes = {404: "not_found", 405: "method_not_allowed", 413: "payload_too_large"}
     code = codes.get(exc.status_code, "http_error")
     response = problem(exc.status_code, str(exc.detail), str(exc.detail), code, request.url.path)
@@ -124,6 +145,49 @@ async def on_unexpected_error(request: Request, exc: Exception) -> JSONResponse:
         request.url.path,
         request_id=request_id,
     )
+
+
+PROBLEM_REF = {"$ref": "#/components/schemas/Problem"}
+
+
+def document_problems(schema: dict[str, Any]) -> dict[str, Any]:
+    """Make the OpenAPI document say what the handlers above answer, in place.
+
+    Every 4xx and 5xx response of every operation is a problem-details body served as
+    ``application/problem+json`` (FastAPI would document ``application/json``, and its
+    ``HTTPValidationError`` for a 422); every operation with a request body can answer
+    413 (:class:`api.limits.BodySizeLimit`).
+    """
+    components = schema.setdefault("components", {}).setdefault("schemas", {})
+    components.setdefault("Problem", Problem.model_json_schema())
+    for operations in schema.get("paths", {}).values():
+        for operation in operations.values():
+            responses = operation.setdefault("responses", {})
+            if "requestBody" in operation and "413" not in responses:
+                responses["413"] = {
+                    "description": "The request body is over the size limit "
+                    "(RWORLD_MAX_BODY_BYTES), or an array in it over its limit"
+                }
+            for status, response in responses.items():
+                if status[:1] in ("4", "5"):
+                    response["content"] = {PROBLEM_JSON: {"schema": dict(PROBLEM_REF)}}
+    text = json.dumps(schema.get("paths", {}))
+    for unused in ("HTTPValidationError", "ValidationError"):
+        if f"#/components/schemas/{unused}" not in text:
+            components.pop(unused, None)
+    return schema
+
+
+def install_openapi(app: FastAPI) -> None:
+    """Serve :func:`document_problems`' version of the generated OpenAPI document."""
+    generate = app.openapi
+
+    def openapi() -> dict[str, Any]:
+        if app.openapi_schema is None:
+            app.openapi_schema = document_problems(generate())
+        return app.openapi_schema
+
+    app.openapi = openapi  # type: ignore[method-assign]
 
 
 def install(app: FastAPI) -> None:

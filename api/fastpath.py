@@ -56,7 +56,7 @@ class PoseLookupFastPath:
         query = scope.get("query_string", b"")
         relative_to = "world"
         if query:
-            params = parse_qs(query.decode("latin-1"))
+            params = parse_qs(query.decode("latin-1"), keep_blank_values=True)
             if set(params) - {"relative_to"}:
                 return None  # a covariance (or anything else) is the route's to answer
             values = params.get("relative_to")

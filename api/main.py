@@ -65,6 +65,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     routers = [health.router, worlds.router, nodes.router, nodes.lookups, devices.router]
     for router in (*routers, calibration.router, history.router, geometry.router):
         app.include_router(router, prefix=API_PREFIX)
+    errors.install_openapi(app)
     app.mount("/viewer", StaticFiles(directory=VIEWER, html=True), name="viewer")
     # Outermost last: CORS (and later authentication) must wrap the lookup fast path.
     app.add_middleware(PoseLookupFastPath, prefix=f"{API_PREFIX}/worlds/")

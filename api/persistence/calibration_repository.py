@@ -11,6 +11,7 @@ import numpy as np
 from sqlalchemy import delete, desc, insert, select
 from sqlalchemy.orm import Session
 
+from api.persistence.db import SQL_INT_MAX
 from api.persistence.tables import CalibrationRow, FeatureRow, MeasurementRow, utcnow
 from rworld.errors import DuplicateNameError, NotFoundError
 
@@ -148,7 +149,7 @@ def measurements(
         .order_by(desc(MeasurementRow.id))
     )
     if limit is not None:
-        query = query.limit(limit)
+        query = query.limit(min(limit, SQL_INT_MAX))  # more than there can be: all
     return [MeasurementRecord(*row) for row in session.execute(query)]
 
 
@@ -185,6 +186,8 @@ def calibrations(session: Session, world_id: int, node: str) -> Sequence[Any]:
 
 
 def calibration(session: Session, world_id: int, node: str, record_id: int) -> CalibrationRow:
+    if not 0 < record_id <= SQL_INT_MAX:  # no such id, and SQLite could not even bind it
+        raise NotFoundError(f"no calibration record {record_id} of {node!r}")
     row = session.execute(
         select(CalibrationRow).where(
             CalibrationRow.world_id == world_id,

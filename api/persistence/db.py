@@ -17,6 +17,8 @@ from sqlalchemy import Engine, create_engine, event
 from sqlalchemy.engine import make_url
 from sqlalchemy.orm import Session, sessionmaker
 
+#: The largest integer SQLite and PostgreSQL's BIGINT can bind; a larger one is no id.
+SQL_INT_MAX = 2**63 - 1
 MIGRATIONS = Path(__file__).resolve().parents[2] / "migrations"
 
 

@@ -66,7 +66,8 @@ async def fit(request: Request) -> Response:
     raw = await request.body()
     try:
         if request.headers.get("content-type", "").startswith("application/octet-stream"):
-            body = FitRequest.model_validate(_query_fields(request))
+            # Query values are text: parsed as numbers and booleans here (lax mode).
+            body = FitRequest.model_validate(_query_fields(request), strict=False)
             points = points_from_bytes(raw)
         else:
             body = FitRequest.model_validate_json(raw)

@@ -67,7 +67,7 @@ async def events(
             start = int(last_event_id)
         except ValueError:
             raise InputError(f"Last-Event-ID {last_event_id!r} is not an event id") from None
-    first = await run_in_threadpool(_fetch, request, world, start or 0, limit or 500)
+    first = await run_in_threadpool(_fetch, request, world, start or 0, min(limit or 500, 500))
     return StreamingResponse(
         _stream(request, world, first, start or 0, limit),
         media_type="text/event-stream",

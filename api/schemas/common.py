@@ -17,9 +17,12 @@ Matrix4 = Annotated[list[MatrixRow], Field(min_length=4, max_length=4)]
 
 
 class Strict(BaseModel):
-    """Request bodies refuse fields they do not know (a typo is an error, not ignored)."""
+    """Request bodies refuse fields they do not know (a typo is an error, not ignored) and
+    values of another JSON type than the schema says (``false`` or ``"0.5"`` for a number,
+    ``1`` for a boolean, ``2.0`` for an integer): pydantic's strict mode. Numbers stay
+    numbers: an integer is a valid float."""
 
-    model_config = ConfigDict(extra="forbid")
+    model_config = ConfigDict(extra="forbid", strict=True)
 
 
 class PoseIn(Strict):
@@ -32,6 +35,7 @@ class PoseIn(Strict):
 
     model_config = ConfigDict(
         extra="forbid",
+        strict=True,
         json_schema_extra={
             "examples": [
                 {"matrix": [[1, 0, 0, 0.5], [0, 1, 0, 0], [0, 0, 1, 0.8], [0, 0, 0, 1]]},

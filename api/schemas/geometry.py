@@ -136,7 +136,9 @@ class FixtureRequest(Strict):
     """Contacts and constraints of a referencing fixture relative to a known plane
     (document 000). The solver checks what the types cannot (a 422 names the field)."""
 
-    model_config = ConfigDict(extra="forbid", json_schema_extra={"examples": [FIXTURE_EXAMPLE]})
+    model_config = ConfigDict(
+        extra="forbid", strict=True, json_schema_extra={"examples": [FIXTURE_EXAMPLE]}
+    )
 
     known_plane: KnownPlane = Field(description="n·x + c = 0, the table.")
     elements: list[FixtureElement] = Field(min_length=1)

@@ -76,6 +76,7 @@ class NodeCreate(NodeProperties):
 
     model_config = ConfigDict(
         extra="forbid",
+        strict=True,
         json_schema_extra={
             "examples": [
                 {

@@ -122,10 +122,11 @@ def pose_from_position_quaternion(position: ArrayLike, quaternion: ArrayLike) ->
     """
     p = finite_array(position, (3,), "position")
     q = finite_array(quaternion, (4,), "quaternion")
-    norm = float(np.linalg.norm(q))
-    if norm < tolerance.QUATERNION_MIN_NORM:
+    scale = float(np.max(np.abs(q)))  # first, so that the norm of a huge one is finite
+    if scale == 0.0 or scale * float(np.linalg.norm(q / scale)) < tolerance.QUATERNION_MIN_NORM:
         raise InvalidGeometryError("quaternion has zero length; give [x, y, z, w] with norm 1")
-    return pose_from_rotation_translation(Rotation.from_quat(q / norm).as_matrix(), p)
+    q = q / scale
+    return pose_from_rotation_translation(Rotation.from_quat(q / np.linalg.norm(q)).as_matrix(), p)
 
 
 def canonical_quaternion(q: ArrayLike) -> Array:
