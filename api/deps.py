@@ -1,4 +1,5 @@
-"""FastAPI dependencies, as typed aliases (``SessionDep``, ``CacheDep``, ``IfMatch``)."""
+"""FastAPI dependencies, as typed aliases (``SessionDep``, ``CacheDep``, ``SettingsDep``,
+``IfMatch``)."""
 
 from __future__ import annotations
 
@@ -10,6 +11,7 @@ from sqlalchemy.orm import Session
 from starlette.concurrency import run_in_threadpool
 
 from api.services.store import TreeCache
+from api.settings import Settings
 
 
 async def get_session(request: Request) -> AsyncIterator[Session]:
@@ -28,10 +30,16 @@ async def get_cache(request: Request) -> TreeCache:
     return cache
 
 
+async def get_settings(request: Request) -> Settings:
+    settings: Settings = request.app.state.settings
+    return settings
+
+
 T = TypeVar("T")
 
 SessionDep = Annotated[Session, Depends(get_session)]
 CacheDep = Annotated[TreeCache, Depends(get_cache)]
+SettingsDep = Annotated[Settings, Depends(get_settings)]
 IfMatch = Annotated[
     str | None,
     Header(description="The node's ETag (its version) from a GET; a stale one is a 412."),

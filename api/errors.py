@@ -18,6 +18,7 @@ from api.schemas.common import Problem
 from rworld.errors import (
     ConflictError,
     InputError,
+    LimitExceededError,
     NotFoundError,
     RworldError,
     StaleVersionError,
@@ -36,6 +37,8 @@ def status_of(error: RworldError) -> int:
         return 412
     if isinstance(error, ConflictError):
         return 409
+    if isinstance(error, LimitExceededError):
+        return 413
     if isinstance(error, InputError):
         return 422
     return 400
@@ -165,8 +168,9 @@ def document_problems(schema: dict[str, Any]) -> dict[str, Any]:
             responses = operation.setdefault("responses", {})
             if "requestBody" in operation and "413" not in responses:
                 responses["413"] = {
-                    "description": "The request body is over the size limit "
-                    "(RWORLD_MAX_BODY_BYTES), or an array in it over its limit"
+                    "description": "The body is over RWORLD_MAX_BODY_BYTES, or holds more "
+                    "points (RWORLD_MAX_POINTS) or makes more nodes (RWORLD_MAX_BATCH_NODES) "
+                    "than the service allows in one request"
                 }
             for status, response in responses.items():
                 if status[:1] in ("4", "5"):

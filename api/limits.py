@@ -1,4 +1,5 @@
-"""A cap on request body size, enforced before the body is parsed (413 beyond it).
+"""Limits of one request: body size, enforced before the body is parsed, and the
+number of points or nodes in it (all 413 beyond them, as problem details).
 
 FastAPI's own ``max_body_size`` (Starlette's ``RequestBodyLimitMiddleware``) answers
 ``text/plain`` and replaces the application's response whenever Content-Length is
@@ -11,6 +12,9 @@ import json
 
 from starlette.exceptions import HTTPException as StarletteHTTPException
 from starlette.types import ASGIApp, Message, Receive, Scope, Send
+
+from api.settings import ENV_LIMITS, Settings
+from rworld.errors import LimitExceededError
 
 
 class BodySizeLimit:
@@ -88,3 +92,32 @@ class BodySizeLimit:
 
 class _TooLarge(StarletteHTTPException):
     """Raised while streaming; an HTTPException so the app's handler answers 413."""
+
+
+def check_count(count: int, limit: int, what: str, setting: str) -> None:
+    """Refuse ``count`` items where the service allows ``limit`` (413, nothing changed).
+
+    Raises
+    ------
+    LimitExceededError
+        Naming the limit, its value and the setting (environment variable) to raise.
+    """
+    if count > limit:
+        raise LimitExceededError(
+            f"{count} {what} in one request is over the limit of {limit} {what}; split "
+            f"the request, or raise the limit with {setting} (now {limit})",
+            limit=what,
+            max=limit,
+            count=count,
+            setting=setting,
+        )
+
+
+def check_points(count: int, settings: Settings) -> None:
+    """The probe points of one fit or measurement against ``settings.max_points``."""
+    check_count(count, settings.max_points, "points", ENV_LIMITS["max_points"])
+
+
+def check_nodes(count: int, settings: Settings) -> None:
+    """The nodes one request creates against ``settings.max_batch_nodes``."""
+    check_count(count, settings.max_batch_nodes, "nodes", ENV_LIMITS["max_batch_nodes"])

@@ -7,6 +7,13 @@ from dataclasses import dataclass, field
 
 DEFAULT_DATABASE_URL = "sqlite:///rworld.db"
 
+#: The limits, each with the environment variable that sets it.
+ENV_LIMITS = {
+    "max_body_bytes": "RWORLD_MAX_BODY_BYTES",
+    "max_points": "RWORLD_MAX_POINTS",
+    "max_batch_nodes": "RWORLD_MAX_BATCH_NODES",
+}
+
 
 @dataclass(frozen=True)
 class Settings:
@@ -14,11 +21,16 @@ class Settings:
 
     ``database_url`` is a SQLAlchemy URL: ``sqlite:///path.db`` (the default, a
     file next to where the service runs) or ``postgresql+psycopg://...``.
-    ``max_body_bytes`` caps a request body (413 beyond it).
+    ``max_body_bytes`` caps a request body (413 beyond it), ``max_points`` the probe
+    points of one fit or measurement, ``max_batch_nodes`` the nodes one request creates
+    (a batch, a device with its links and TCPs, a URDF import): 413 beyond them, the
+    database untouched. Each has its ``RWORLD_*`` variable (:meth:`from_env`).
     """
 
     database_url: str = DEFAULT_DATABASE_URL
     max_body_bytes: int = 32 * 1024 * 1024
+    max_points: int = 1_000_000
+    max_batch_nodes: int = 20_000
     migrate_on_start: bool = True
     #: On a database without worlds, create the demo cell shipped with the package.
     seed_demo: bool = False
@@ -31,7 +43,8 @@ class Settings:
         env: dict[str, object] = {}
         if url := os.environ.get("RWORLD_DATABASE_URL"):
             env["database_url"] = url
-        if limit := os.environ.get("RWORLD_MAX_BODY_BYTES"):
-            env["max_body_bytes"] = int(limit)
+        for name, variable in ENV_LIMITS.items():
+            if limit := os.environ.get(variable):
+                env[name] = int(limit)
         env.update({k: v for k, v in overrides.items() if v is not None})
         return cls(**env)  # type: ignore[arg-type]

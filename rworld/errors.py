@@ -7,6 +7,7 @@ right. ``api/errors.py`` maps the tree to HTTP once::
     RworldError
     ├── NotFoundError                        404  unknown world, node, feature
     ├── FutureEventError                     400  a change feed resumed from an unseen id
+    ├── LimitExceededError                   413  more points or nodes than the service allows
     ├── ConflictError                        409
     │   ├── DuplicateNameError                    a name already taken
     │   ├── AffixmentCycleError                   an attach that would close a loop
@@ -48,6 +49,14 @@ class NotFoundError(RworldError):
 class FutureEventError(RworldError):
     code = "future_event"
     title = "Event not reached"
+
+
+class LimitExceededError(RworldError):
+    """More items in one request than the service's settings allow (not a mistake in
+    them: split the request, or raise the setting the message names)."""
+
+    code = "limit_exceeded"
+    title = "Over a limit"
 
 
 class ConflictError(RworldError):

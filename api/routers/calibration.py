@@ -6,8 +6,9 @@ from typing import Annotated, Any
 
 from fastapi import APIRouter, Query, Response, status
 
-from api.deps import CacheDep, IfMatch, SessionDep
-from api.routers.nodes import ERRORS
+from api.deps import CacheDep, IfMatch, SessionDep, SettingsDep
+from api.limits import check_points
+from api.routers.nodes import ERRORS, TOO_MANY
 from api.schemas.calibration import (
     CalibrateRequest,
     ConditionRequest,
@@ -73,12 +74,18 @@ def delete_feature(world: str, feature: str, session: SessionDep, cache: CacheDe
 @router.post(
     "/features/{feature}/measurements",
     status_code=status.HTTP_201_CREATED,
-    responses=ERRORS,
+    responses={**ERRORS, 413: TOO_MANY["points"]},
     summary="Measure a feature: probe points in the world frame, fitted and kept",
 )
 def add_measurement(
-    world: str, feature: str, body: MeasurementCreate, session: SessionDep, cache: CacheDep
+    world: str,
+    feature: str,
+    body: MeasurementCreate,
+    session: SessionDep,
+    cache: CacheDep,
+    settings: SettingsDep,
 ) -> dict[str, Any]:
+    check_points(len(body.points), settings)
     return service.add_measurement(
         session,
         cache,

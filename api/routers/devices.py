@@ -6,8 +6,8 @@ from typing import Annotated, Any
 
 from fastapi import APIRouter, Query, Request, Response, status
 
-from api.deps import CacheDep, SessionDep, in_worker
-from api.routers.nodes import ERRORS
+from api.deps import CacheDep, SessionDep, SettingsDep, in_worker
+from api.routers.nodes import ERRORS, TOO_MANY
 from api.schemas.devices import (
     DeviceOut,
     DynamicsRequest,
@@ -114,11 +114,16 @@ def static_torques(
     "/devices:import-urdf",
     status_code=status.HTTP_201_CREATED,
     response_model=NodeOut,
-    responses=ERRORS,
+    responses={**ERRORS, 413: TOO_MANY["nodes"]},
     summary="Build a device from a URDF: links, joints, limits, inertials",
 )
 def import_urdf(
-    world: str, body: UrdfImport, session: SessionDep, cache: CacheDep, response: Response
+    world: str,
+    body: UrdfImport,
+    session: SessionDep,
+    cache: CacheDep,
+    settings: SettingsDep,
+    response: Response,
 ) -> dict[str, Any]:
     node = service.import_urdf(
         session,
@@ -130,6 +135,7 @@ def import_urdf(
         body.affixment,
         None if body.pose is None else body.pose.to_array(),
         body.joint_values,
+        settings.max_batch_nodes,
     )
     response.headers["Location"] = f"/api/v1/worlds/{world}/devices/{node['name']}"
     return node

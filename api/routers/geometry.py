@@ -11,6 +11,7 @@ from fastapi.exceptions import RequestValidationError
 from pydantic import ValidationError
 from starlette.concurrency import run_in_threadpool
 
+from api.limits import check_points
 from api.schemas.common import Problem
 from api.schemas.geometry import (
     ContactSetCheckOut,
@@ -31,6 +32,13 @@ router = APIRouter(prefix="/geometry", tags=["geometry"])
 
 INVALID: dict[int | str, dict[str, Any]] = {
     422: {"model": Problem, "description": "Invalid or degenerate input, with what is missing"}
+}
+FIT_ERRORS: dict[int | str, dict[str, Any]] = {
+    **INVALID,
+    413: {
+        "model": Problem,
+        "description": "More points than RWORLD_MAX_POINTS, or a body over RWORLD_MAX_BODY_BYTES",
+    },
 }
 
 
@@ -56,7 +64,7 @@ FIT_BODY = {
 @router.post(
     "/fit",
     response_model=FitOut,
-    responses=INVALID,
+    responses=FIT_ERRORS,
     summary="Orthogonal least-squares fit of a feature to probed points",
     openapi_extra={"requestBody": FIT_BODY},
 )
@@ -64,13 +72,16 @@ async def fit(request: Request) -> Response:
     # The body is parsed here rather than by FastAPI: JSON by pydantic's Rust parser
     # (twice as fast as json.loads on 10⁵ points), binary straight into numpy.
     raw = await request.body()
+    settings = request.app.state.settings
     try:
         if request.headers.get("content-type", "").startswith("application/octet-stream"):
             # Query values are text: parsed as numbers and booleans here (lax mode).
             body = FitRequest.model_validate(_query_fields(request), strict=False)
+            check_points(len(raw) // 24, settings)
             points = points_from_bytes(raw)
         else:
             body = FitRequest.model_validate_json(raw)
+            check_points(len(body.points), settings)
             points = stack_points(body.points)
     except ValidationError as exc:
         raise RequestValidationError(exc.errors(include_url=False)) from None

@@ -7,7 +7,8 @@ from typing import Annotated, Any
 
 from fastapi import APIRouter, Query, Response, status
 
-from api.deps import CacheDep, IfMatch, SessionDep
+from api.deps import CacheDep, IfMatch, SessionDep, SettingsDep
+from api.limits import check_nodes
 from api.schemas.common import Problem
 from api.schemas.nodes import (
     AttachRequest,
@@ -36,6 +37,18 @@ ERRORS: dict[int | str, dict[str, Any]] = {
     412: {"model": Problem, "description": "If-Match names a stale version"},
     422: {"model": Problem, "description": "Invalid input: NaN, not a rigid transform, ..."},
 }
+TOO_MANY: dict[str, dict[str, Any]] = {
+    "points": {
+        "model": Problem,
+        "description": "More points than RWORLD_MAX_POINTS (limit_exceeded), or a body over "
+        "RWORLD_MAX_BODY_BYTES",
+    },
+    "nodes": {
+        "model": Problem,
+        "description": "More nodes (with a device's links and TCPs) than "
+        "RWORLD_MAX_BATCH_NODES (limit_exceeded), or a body over RWORLD_MAX_BODY_BYTES",
+    },
+}
 
 
 def _node(body: NodeCreate) -> Node:
@@ -59,13 +72,20 @@ def _etag(response: Response, node: dict[str, Any]) -> dict[str, Any]:
     "/nodes",
     status_code=status.HTTP_201_CREATED,
     response_model=NodeOut,
-    responses=ERRORS,
+    responses={**ERRORS, 413: TOO_MANY["nodes"]},
     summary="Create a node",
 )
 def create_node(
-    world: str, body: NodeCreate, session: SessionDep, cache: CacheDep, response: Response
+    world: str,
+    body: NodeCreate,
+    session: SessionDep,
+    cache: CacheDep,
+    settings: SettingsDep,
+    response: Response,
 ) -> dict[str, Any]:
-    node = service.create_node(session, cache, world, _node(body))
+    new = _node(body)
+    check_nodes(len(service.with_parts([new])), settings)  # a device's links and TCPs
+    node = service.create_node(session, cache, world, new)
     response.headers["Location"] = f"/api/v1/worlds/{world}/nodes/{node['name']}"
     return _etag(response, node)
 
@@ -74,10 +94,13 @@ def create_node(
     "/nodes:batch",
     status_code=status.HTTP_201_CREATED,
     response_model=NodeBatchOut,
-    responses=ERRORS,
+    responses={**ERRORS, 413: TOO_MANY["nodes"]},
     summary="Create many nodes in one transaction (all or nothing)",
 )
-def create_nodes(world: str, body: NodeBatch, session: SessionDep, cache: CacheDep) -> dict:
+def create_nodes(
+    world: str, body: NodeBatch, session: SessionDep, cache: CacheDep, settings: SettingsDep
+) -> dict:
+    check_nodes(len(body.nodes), settings)
     nodes = []
     for index, item in enumerate(body.nodes):
         try:
@@ -86,6 +109,7 @@ def create_nodes(world: str, body: NodeBatch, session: SessionDep, cache: CacheD
             raise type(exc)(
                 f"node #{index} {item.name!r}: {exc}", **exc.extra, index=index
             ) from exc
+    check_nodes(len(service.with_parts(nodes)), settings)  # with devices' links and TCPs
     return service.create_nodes(session, cache, world, nodes)
 
 

@@ -8,9 +8,11 @@ from typing import Any
 import numpy as np
 from sqlalchemy.orm import Session
 
+from api.limits import check_count
 from api.persistence import repository as repo
-from api.services.nodes import build_node, create_node
+from api.services.nodes import build_node, create_node, with_parts
 from api.services.store import TreeCache, reading, writing
+from api.settings import ENV_LIMITS
 from rworld.errors import InputError
 from rworld.model import devices, kinematics, sensing, urdf
 from rworld.model.nodes import NodeKind, ObjectProperties, SensorProperties
@@ -157,13 +159,22 @@ def import_urdf(
     affixment: str,
     pose: np.ndarray | None,
     joint_values: list[float] | None,
+    max_nodes: int | None = None,
 ) -> dict[str, Any]:
-    """A device built from a URDF document: its chain exact, its links as nodes."""
+    """A device built from a URDF document: its chain exact, its links as nodes.
+
+    Raises
+    ------
+    LimitExceededError
+        If the device with its links and TCPs is more than ``max_nodes`` nodes.
+    """
     chain = urdf.chain_from_urdf(text)
     properties: dict[str, Any] = kinematics.chain_to_dict(chain)
     if joint_values is not None:
         properties["joint_values"] = joint_values
     node = build_node(name, "device", parent, affixment, pose, None, properties)
+    if max_nodes is not None:
+        check_count(len(with_parts([node])), max_nodes, "nodes", ENV_LIMITS["max_batch_nodes"])
     return create_node(session, cache, world, node)
 
 

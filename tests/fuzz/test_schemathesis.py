@@ -14,6 +14,7 @@ plan), so a delete in one test does not leave the next with nothing to hit.
 
 from __future__ import annotations
 
+import os
 from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
@@ -45,7 +46,10 @@ pytestmark = pytest.mark.server
 FUZZ_CELL = Path(__file__).with_name("cell.yaml")
 
 #: Examples per operation and generation phase: ~43 operations, a few thousand cases.
-MAX_EXAMPLES = 60
+#: RWORLD_FUZZ_EXAMPLES=1000 RWORLD_FUZZ_RANDOM=1 searches longer and anew (the default
+#: run is derandomized: the same cases every time, so CI does not find what it did not).
+MAX_EXAMPLES = int(os.environ.get("RWORLD_FUZZ_EXAMPLES", "60"))
+DERANDOMIZE = not os.environ.get("RWORLD_FUZZ_RANDOM")
 
 CHECKS = [
     not_a_server_error,
@@ -184,7 +188,7 @@ def fresh_worlds(server: str) -> None:
     max_examples=MAX_EXAMPLES,
     deadline=None,
     suppress_health_check=list(HealthCheck),
-    derandomize=True,
+    derandomize=DERANDOMIZE,
 )
 def test_api_conforms_to_its_schema(case: schemathesis.Case, server: str) -> None:
     response = case.call_and_validate(base_url=server, checks=CHECKS, timeout=60)
