@@ -12,7 +12,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 
 from rworld.calibration.register import FeaturePair, Registration, register_features
-from rworld.errors import InputError, RworldError
+from rworld.errors import InputError, InvalidGeometryError, RworldError
 from rworld.geometry.fitting import FitResult, fit_feature
 from rworld.geometry.transforms import Array, as_pose, invert
 
@@ -43,8 +43,13 @@ def measure(
     Raises
     ------
     InvalidGeometryError
-        For input that is not a point set at all (NaN, wrong shape) or bad settings.
+        For input that is not a point set at all (none, NaN, wrong shape) or bad
+        settings.
     """
+    if len(points) == 0:
+        raise InvalidGeometryError(
+            f"a measurement of a {kind} needs probe points; got none (nothing to keep)"
+        )
     try:
         fit = fit_feature(
             kind,

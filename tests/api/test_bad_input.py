@@ -4,6 +4,7 @@ bad inputs: each gets a 4xx problem-details body with its ``code`` and changes n
 from __future__ import annotations
 
 import numpy as np
+import pytest
 from fastapi.testclient import TestClient
 
 PROBLEM = "application/problem+json"
@@ -123,3 +124,156 @@ def test_error_responses_are_documented_as_problem_details(client):
             if "requestBody" in operation:
                 assert "413" in operation["responses"], (method, path)
     assert "HTTPValidationError" not in schema["components"]["schemas"]
+
+
+JSON = {"content-type": "application/json"}
+W = "/api/v1/worlds/cell"
+G = "/api/v1/geometry"
+IDENTITY = {"position": [0, 0, 0], "quaternion": [0, 0, 0, 1]}
+
+
+def plane_pair(normal: list[float], offset: float) -> dict:
+    plane = {"normal": normal, "offset": offset}
+    return {"kind": "plane", "nominal": plane, "measured": plane}
+
+
+#: The README's "Bad input" table, row by row: what is sent, the status and problem code.
+TABLE: list[tuple[str, str, str, dict, int, str]] = [
+    ("NaN in points", "post", f"{G}/fit",
+     {"content": b'{"kind": "point", "points": [[NaN, 0, 0]]}', "headers": JSON},
+     422, "invalid_geometry"),
+    ("NaN in the binary points", "post", f"{G}/fit?kind=point",
+     {"content": bytes(16) + b"\x00\x00\x00\x00\x00\x00\xf8\x7f",
+      "headers": {"content-type": "application/octet-stream"}},
+     422, "invalid_geometry"),
+    ("Infinity in a vector", "post", f"{W}/nodes",
+     {"content": b'{"name": "x", "kind": "frame", "pose": {"position": [Infinity, 0, 0], '
+                 b'"quaternion": [0, 0, 0, 1]}}', "headers": JSON},
+     422, "validation_error"),
+    ("1e999 (overflows to infinity)", "post", f"{W}/nodes",
+     {"content": b'{"name": "x", "kind": "frame", "pose": {"position": [1e999, 0, 0], '
+                 b'"quaternion": [0, 0, 0, 1]}}', "headers": JSON},
+     422, "validation_error"),
+    ("empty points, fit", "post", f"{G}/fit", {"json": {"kind": "plane", "points": []}},
+     422, "underdetermined"),
+    ("empty points, measurement", "post", f"{W}/features/top/measurements",
+     {"json": {"points": []}}, 422, "invalid_geometry"),
+    ("points of 2 coordinates", "post", f"{G}/fit",
+     {"json": {"kind": "plane", "points": [[0, 0], [1, 0], [0, 1]]}}, 422, "invalid_geometry"),
+    ("binary body not N×24 bytes", "post", f"{G}/fit?kind=point",
+     {"content": bytes(25), "headers": {"content-type": "application/octet-stream"}},
+     422, "invalid_geometry"),
+    ("3×4 pose matrix", "post", f"{W}/nodes",
+     {"json": {"name": "x", "kind": "frame",
+               "pose": {"matrix": [[1, 0, 0, 0], [0, 1, 0, 0], [0, 0, 1, 0]]}}},
+     422, "validation_error"),
+    ("non-rigid pose matrix", "post", f"{W}/nodes",
+     {"json": {"name": "x", "kind": "frame",
+               "pose": {"matrix": [[2, 0, 0, 0], [0, 1, 0, 0], [0, 0, 1, 0], [0, 0, 0, 1]]}}},
+     422, "invalid_geometry"),
+    ("zero quaternion", "post", f"{W}/nodes",
+     {"json": {"name": "x", "kind": "frame",
+               "pose": {"position": [0, 0, 0], "quaternion": [0, 0, 0, 0]}}},
+     422, "invalid_geometry"),
+    ("collinear points for a plane", "post", f"{G}/fit",
+     {"json": {"kind": "plane", "points": [[0, 0, 0], [1, 0, 0], [2, 0, 0], [3, 0, 0]]}},
+     422, "degenerate_geometry"),
+    ("too few points for a sphere", "post", f"{G}/fit",
+     {"json": {"kind": "sphere", "points": [[0, 0, 0], [1, 0, 0]]}}, 422, "underdetermined"),
+    ("probe radius on an unoriented plane", "post", f"{G}/fit",
+     {"json": {"kind": "plane", "probe_radius": 0.001,
+               "points": [[0, 0, 0], [1, 0, 0], [0, 1, 0]]}},
+     422, "invalid_geometry"),
+    ("parallel planes to register", "post", f"{G}/register",
+     {"json": {"pairs": [plane_pair([0, 0, 1], 0), plane_pair([0, 0, 1], -1),
+                         plane_pair([0, 0, -1], 2)]}},
+     422, "degenerate_geometry"),
+    ("one plane to register", "post", f"{G}/register",
+     {"json": {"pairs": [plane_pair([0, 0, 1], 0)]}}, 422, "degenerate_geometry"),
+    ("too few fixture contacts", "post", f"{G}/fixture/solve",
+     {"json": {"known_plane": {"normal": [0, 0, 1], "offset": 0},
+               "elements": [{"id": "s1", "type": "sphere", "radius": 1}],
+               "contacts": [{"element": "s1", "probe": {"type": "point", "center": [0, 0, 2]}}]}},
+     422, "underdetermined"),
+    ("unknown world", "get", "/api/v1/worlds/nope/tree", {}, 404, "not_found"),
+    ("unknown node", "get", f"{W}/poses/nope", {}, 404, "not_found"),
+    ("unknown relative_to", "get", f"{W}/poses/a?relative_to=nope", {}, 404, "not_found"),
+    ("unknown parent", "post", f"{W}/nodes",
+     {"json": {"name": "x", "kind": "frame", "parent": "nope"}}, 404, "not_found"),
+    ("unknown feature", "post", f"{W}/features/nope/measurements",
+     {"json": {"points": [[0, 0, 0]]}}, 404, "not_found"),
+    ("unknown revision", "get", f"{W}/revisions/999/poses/a", {}, 404, "not_found"),
+    ("unknown field (a typo)", "post", f"{W}/nodes",
+     {"json": {"name": "x", "kind": "frame", "afixment": "rigid"}}, 422, "validation_error"),
+    ("unknown kind", "post", f"{W}/nodes", {"json": {"name": "x", "kind": "robot"}},
+     422, "validation_error"),
+    ("a number as a string", "post", f"{W}/nodes",
+     {"json": {"name": "x", "kind": "frame",
+               "pose": {"position": ["0", 0, 0], "quaternion": [0, 0, 0, 1]}}},
+     422, "validation_error"),
+    ("a property the kind lacks", "post", f"{W}/nodes",
+     {"json": {"name": "x", "kind": "frame", "mass": 1}}, 422, "invalid_geometry"),
+    ("taken node name", "post", f"{W}/nodes", {"json": {"name": "a", "kind": "frame"}},
+     409, "duplicate_name"),
+    ("taken world name", "post", "/api/v1/worlds", {"json": {"name": "cell"}},
+     409, "duplicate_name"),
+    ("attach under a descendant (cycle)", "post", f"{W}/nodes/a/attach",
+     {"json": {"parent": "b"}}, 409, "affixment_cycle"),
+    ("attach to itself", "post", f"{W}/nodes/a/attach", {"json": {"parent": "a"}},
+     409, "affixment_cycle"),
+    ("delete a node with children", "delete", f"{W}/nodes/a", {}, 409, "has_children"),
+    ("stale version in the body", "put", f"{W}/nodes/a/pose",
+     {"json": {"pose": IDENTITY, "version": 99}}, 409, "stale_version"),
+    ("stale If-Match", "put", f"{W}/nodes/a/pose",
+     {"json": {"pose": IDENTITY}, "headers": {"if-match": '"99"'}}, 412, "stale_version"),
+    ("joint value outside its limits", "put", f"{W}/devices/arm/joints",
+     {"json": {"values": [2.0]}}, 422, "invalid_input"),
+    ("wrong number of joint values", "put", f"{W}/devices/arm/joints",
+     {"json": {"values": [0.1, 0.2]}}, 422, "invalid_input"),
+    ("malformed URDF", "post", f"{W}/devices:import-urdf",
+     {"json": {"name": "u", "urdf": "<robot"}}, 422, "invalid_input"),
+    ("body over RWORLD_MAX_BODY_BYTES", "post", f"{G}/fit",
+     {"content": b"x" * 1_000_001, "headers": JSON}, 413, "payload_too_large"),
+    ("malformed JSON", "post", f"{W}/nodes", {"content": b'{"name":', "headers": JSON},
+     422, "validation_error"),
+    ("a body that is not UTF-8", "post", f"{W}/nodes",
+     {"content": b"\x80z", "headers": JSON}, 422, "validation_error"),
+    ("change feed resumed from the future", "get", f"{W}/events?after=999999", {},
+     400, "future_event"),
+]  # fmt: skip
+
+
+@pytest.fixture
+def cell(client: TestClient, world: str) -> str:
+    nodes = [{"name": "a", "kind": "object"}, {"name": "b", "kind": "frame", "parent": "a"}]
+    assert client.post(f"{world}/nodes:batch", json={"nodes": nodes}).status_code == 201
+    arm = {
+        "name": "arm",
+        "kind": "device",
+        "joints": [{"name": "j1", "type": "revolute", "a": 0.5, "limits": {"position": [-1, 1]}}],
+    }
+    assert client.post(f"{world}/nodes", json=arm).status_code == 201
+    top = {"name": "top", "kind": "plane", "nominal": {"normal": [0, 0, 1], "offset": 0}}
+    assert client.post(f"{world}/nodes/a/features", json=top).status_code == 201
+    return world
+
+
+def snapshot(client: TestClient) -> tuple:
+    worlds = client.get("/api/v1/worlds").json()["worlds"]
+    return (
+        [(w["name"], w["revision"]) for w in worlds],
+        client.get(f"{W}/tree").json(),
+        client.get(f"{W}/features/top/measurements").json(),
+    )
+
+
+@pytest.mark.parametrize(
+    ("method", "path", "kwargs", "status", "code"),
+    [row[1:] for row in TABLE],
+    ids=[row[0] for row in TABLE],
+)
+def test_bad_input_table(client, cell, method, path, kwargs, status, code):
+    before = snapshot(client)
+    problem = refused(client.request(method, path, **kwargs), status, code)
+    assert problem["detail"]
+    assert snapshot(client) == before
