@@ -47,6 +47,27 @@ def _json(body: dict[str, Any]) -> Response:
     return Response(pydantic_core.to_json(body), media_type="application/json")
 
 
+FIT_QUERY = [
+    {
+        "name": name,
+        "in": "query",
+        "required": False,
+        "description": f"With a binary body: {description}",
+        "schema": schema,
+    }
+    for name, description, schema in [
+        (
+            "kind",
+            "the feature kind (required then)",
+            FitRequest.model_json_schema()["properties"]["kind"],
+        ),
+        ("probe_radius", "stylus radius (m)", {"type": "number", "minimum": 0}),
+        ("material", "'outside' or 'inside'", {"enum": ["outside", "inside"], "type": "string"}),
+        ("outside_point", "'x,y,z' on the probe's side of a plane", {"type": "string"}),
+        ("last_point_is_outside", "orient by the last point", {"type": "boolean"}),
+    ]
+]
+
 FIT_BODY = {
     "required": True,
     "content": {
@@ -66,7 +87,7 @@ FIT_BODY = {
     response_model=FitOut,
     responses=FIT_ERRORS,
     summary="Orthogonal least-squares fit of a feature to probed points",
-    openapi_extra={"requestBody": FIT_BODY},
+    openapi_extra={"requestBody": FIT_BODY, "parameters": FIT_QUERY},
 )
 async def fit(request: Request) -> Response:
     # The body is parsed here rather than by FastAPI: JSON by pydantic's Rust parser

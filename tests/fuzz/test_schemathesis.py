@@ -113,10 +113,14 @@ def flatmap_path_parameters(
     context: schemathesis.HookContext, path_parameters: dict[str, Any] | None
 ) -> st.SearchStrategy[Any]:
     """Four times in five a world of the database, and then each other path parameter
-    four times in five one that world has; else the generated values."""
-    if not isinstance(path_parameters, dict) or "world" not in path_parameters:
+    four times in five one that world has; else the generated values. A value of another
+    type than the schema's (a negative case's) is kept: it is what the case tests."""
+    if not isinstance(path_parameters, dict) or not isinstance(path_parameters.get("world"), str):
         return st.just(path_parameters)
     generated = path_parameters
+
+    def replaceable(world: str, key: str, value: object) -> bool:
+        return key in KNOWN[world] and type(value) is type(KNOWN[world][key][0])
 
     def mixed(world: str) -> st.SearchStrategy[dict[str, Any]]:
         return st.fixed_dictionaries(
@@ -126,7 +130,7 @@ def flatmap_path_parameters(
                         st.sampled_from(KNOWN[world][key]) if pick else st.just(value)
                     )
                 )
-                if key in KNOWN[world]
+                if replaceable(world, key, value)
                 else st.just(value)
                 for key, value in generated.items()
                 if key != "world"
