@@ -7,9 +7,14 @@ from typing import Annotated, Any
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
+from rworld.geometry import tolerance
 from rworld.geometry import transforms as tf
 
-FiniteFloat = Annotated[float, Field(allow_inf_nan=False)]
+#: Every number of a request: finite and within ±1e9 (tolerance.MAX_MAGNITUDE), beyond
+#: which the core's sums and squares would overflow.
+FiniteFloat = Annotated[
+    float, Field(allow_inf_nan=False, ge=-tolerance.MAX_MAGNITUDE, le=tolerance.MAX_MAGNITUDE)
+]
 Vector3 = Annotated[list[FiniteFloat], Field(min_length=3, max_length=3)]
 Quaternion = Annotated[list[FiniteFloat], Field(min_length=4, max_length=4)]
 MatrixRow = Annotated[list[FiniteFloat], Field(min_length=4, max_length=4)]

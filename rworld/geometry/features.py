@@ -54,6 +54,11 @@ def _scalar(value: Any, what: str) -> float:
         raise InvalidGeometryError(f"{what} must be a number: {exc}") from exc
     if not np.isfinite(x):
         raise InvalidGeometryError(f"{what} is NaN or infinite; give a finite number")
+    if abs(x) > tolerance.MAX_MAGNITUDE:
+        raise InvalidGeometryError(
+            f"{what} {x:g} is beyond ±{tolerance.MAX_MAGNITUDE:g} m; give metres "
+            "(a cell is not that large)"
+        )
     return x
 
 

@@ -25,6 +25,12 @@ HOMOGENEOUS_ROW = 1e-9
 #: be at least this far from zero (a zero quaternion has no rotation).
 QUATERNION_MIN_NORM = 1e-9
 
+#: The largest magnitude of a number the core takes from outside (a coordinate in
+#: metres: a million kilometres; a mass, an inertia, a joint value or limit). Beyond it,
+#: sums and squares (composed poses, fits, dynamics) near float64's overflow and answers
+#: would be infinite or NaN; such input is refused as invalid.
+MAX_MAGNITUDE = 1e9
+
 #: Relative length below which a vector is treated as zero (a direction from it is refused).
 ZERO_LENGTH = 1e-12
 

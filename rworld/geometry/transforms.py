@@ -35,7 +35,8 @@ def finite_array(values: ArrayLike, shape: tuple[int, ...], what: str) -> Array:
     Raises
     ------
     InvalidGeometryError
-        If the shape differs or an entry is NaN or infinite.
+        If the shape differs or an entry is NaN, infinite or beyond
+        ``tolerance.MAX_MAGNITUDE``.
     """
     try:
         array = np.asarray(values, dtype=float)
@@ -45,6 +46,11 @@ def finite_array(values: ArrayLike, shape: tuple[int, ...], what: str) -> Array:
         raise InvalidGeometryError(f"{what} must have shape {shape}, got {array.shape}")
     if not np.all(np.isfinite(array)):
         raise InvalidGeometryError(f"{what} contains NaN or infinite values; give finite numbers")
+    if array.size and np.max(np.abs(array)) > tolerance.MAX_MAGNITUDE:
+        raise InvalidGeometryError(
+            f"{what} has values beyond ±{tolerance.MAX_MAGNITUDE:g}; give metres, radians, "
+            "kilograms (a cell is not that large)"
+        )
     return array
 
 
@@ -122,11 +128,10 @@ def pose_from_position_quaternion(position: ArrayLike, quaternion: ArrayLike) ->
     """
     p = finite_array(position, (3,), "position")
     q = finite_array(quaternion, (4,), "quaternion")
-    scale = float(np.max(np.abs(q)))  # first, so that the norm of a huge one is finite
-    if scale == 0.0 or scale * float(np.linalg.norm(q / scale)) < tolerance.QUATERNION_MIN_NORM:
+    norm = float(np.linalg.norm(q))
+    if norm < tolerance.QUATERNION_MIN_NORM:
         raise InvalidGeometryError("quaternion has zero length; give [x, y, z, w] with norm 1")
-    q = q / scale
-    return pose_from_rotation_translation(Rotation.from_quat(q / np.linalg.norm(q)).as_matrix(), p)
+    return pose_from_rotation_translation(Rotation.from_quat(q / norm).as_matrix(), p)
 
 
 def canonical_quaternion(q: ArrayLike) -> Array:
@@ -236,7 +241,8 @@ def stack_points(points: Sequence[ArrayLike] | Array, what: str = "points") -> A
     Raises
     ------
     InvalidGeometryError
-        On a wrong shape or non-finite values.
+        On a wrong shape, non-finite values or coordinates beyond
+        ``tolerance.MAX_MAGNITUDE``.
     """
     try:
         array = np.asarray(points, dtype=float) if len(points) else np.zeros((0, 3))
@@ -250,4 +256,9 @@ def stack_points(points: Sequence[ArrayLike] | Array, what: str = "points") -> A
         )
     if not np.all(np.isfinite(array)):
         raise InvalidGeometryError(f"{what} contain NaN or infinite values; give finite numbers")
+    if array.size and np.max(np.abs(array)) > tolerance.MAX_MAGNITUDE:
+        raise InvalidGeometryError(
+            f"{what} have coordinates beyond ±{tolerance.MAX_MAGNITUDE:g} m; give metres "
+            "(a cell is not that large)"
+        )
     return array

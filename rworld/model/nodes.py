@@ -140,6 +140,11 @@ def _inertia(value: Any) -> tuple[tuple[float, ...], ...]:
     return tuple(tuple(row) for row in I.tolist())
 
 
+#: The most cells of a tactile array (rows × columns) or range segments of a proximity
+#: sensor: each is a box intersected with every object at every reading.
+MAX_SENSOR_CELLS = 65_536
+
+
 @dataclass(frozen=True)
 class SensorProperties:
     """A sensor modelled by a box in its own frame (document 001, section 7).
@@ -179,9 +184,19 @@ class SensorProperties:
             if len(cells) != 2 or any(int(c) != c or c < 1 for c in cells):
                 raise InvalidGeometryError("cells must be [rows, columns], two positive integers")
             cells = (int(cells[0]), int(cells[1]))
+            if cells[0] * cells[1] > MAX_SENSOR_CELLS:
+                raise InvalidGeometryError(
+                    f"cells {list(cells)} is {cells[0] * cells[1]} cells; a tactile array "
+                    f"has at most {MAX_SENSOR_CELLS} (each is computed at every reading)"
+                )
         segments = data.get("segments")
         if segments is not None and (int(segments) != segments or segments < 1):
             raise InvalidGeometryError("segments must be a positive integer")
+        if segments is not None and segments > MAX_SENSOR_CELLS:
+            raise InvalidGeometryError(
+                f"segments {segments} is more than {MAX_SENSOR_CELLS}, the most a proximity "
+                "sensor has (each is computed at every reading)"
+            )
         return cls(sensor_type, box, rng, cells, None if segments is None else int(segments))
 
     def to_dict(self) -> dict[str, Any]:

@@ -3,7 +3,6 @@ bad inputs: each gets a 4xx problem-details body with its ``code`` and changes n
 
 from __future__ import annotations
 
-import numpy as np
 import pytest
 from fastapi.testclient import TestClient
 
@@ -24,21 +23,69 @@ def frame(client: TestClient, world: str, name: str = "f", **extra) -> dict:
     return response.json()
 
 
-def test_huge_quaternion_is_normalised_not_a_500(client, world):
-    # Its squared norm overflowed to inf, the quaternion divided by it became zero: a 500.
-    frame(client, world)
-    q = [4.8e16, -1.5e213, 1.6e159, -5.6e16]
-    response = client.patch(
-        f"{world}/nodes/f", json={"pose": {"position": [0, 0, 0], "quaternion": q}}
+def test_huge_numbers_are_refused_not_overflowed(client, world):
+    # A quaternion of 1e213 overflowed its norm (a 500); a translation of 1.7e308 under
+    # another made world poses infinite and answers with Infinity and NaN (not JSON).
+    huge = {
+        "name": "f",
+        "kind": "frame",
+        "pose": {"position": [0, 0, 0], "quaternion": [1e213, 0, 0, 1]},
+    }
+    refused(client.post(f"{world}/nodes", json=huge), 422, "validation_error")
+    far = {
+        "name": "f",
+        "kind": "frame",
+        "pose": {"matrix": [[1, 0, 0, 1.7e308], [0, 1, 0, 0], [0, 0, 1, 0], [0, 0, 0, 1]]},
+    }
+    problem = refused(client.post(f"{world}/nodes", json=far), 422, "validation_error")
+    assert "1000000000" in problem["detail"]
+    points = [[1e300, 0, 0], [0, 1e300, 0], [0, 0, 1e300], [1e300, 1e300, 1]]
+    problem = refused(
+        client.post("/api/v1/geometry/fit", json={"kind": "plane", "points": points}),
+        422,
+        "invalid_geometry",
     )
-    assert response.status_code == 200, response.text
-    expected = np.array(q) / 1.5e213
-    got = response.json()["pose"]["quaternion"]
-    np.testing.assert_allclose(np.abs(got), np.abs(expected / np.linalg.norm(expected)), atol=1e-12)
+    assert "1e+09" in problem["detail"]
+    pairs = [
+        {"kind": "point", "nominal": {"center": c}, "measured": {"center": c}}
+        for c in ([1e300, 0, 0], [0, 1e300, 0], [0, 0, 1e300])
+    ]
+    refused(
+        client.post("/api/v1/geometry/register", json={"pairs": pairs}), 422, "invalid_geometry"
+    )
+    frame(client, world, "g")
+    feature = {"name": "top", "kind": "plane", "nominal": {"normal": [0, 0, 1], "offset": 1e300}}
+    refused(client.post(f"{world}/nodes/g/features", json=feature), 422, "invalid_geometry")
+    assert client.get(f"{world}/features").json() == []
+    assert [n["name"] for n in client.get(f"{world}/nodes").json()] == ["g"]
+
+
+def test_sensor_arrays_are_bounded(client, world):
+    # A tactile array of 10^10 cells was accepted, and its first reading would build them all.
+    box = {"size": [0.1, 0.1, 0.01]}
+    tactile = {
+        "name": "t",
+        "kind": "sensor",
+        "sensor_type": "tactile",
+        "box": box,
+        "cells": [100_000, 100_000],
+    }
+    problem = refused(client.post(f"{world}/nodes", json=tactile), 422, "invalid_geometry")
+    assert "65536" in problem["detail"]
+    proximity = {
+        "name": "p",
+        "kind": "sensor",
+        "sensor_type": "proximity",
+        "box": box,
+        "range": 1,
+        "segments": 10**12,
+    }
+    refused(client.post(f"{world}/nodes", json=proximity), 422, "invalid_geometry")
+    assert client.get(f"{world}/nodes").json() == []
 
 
 def test_zero_and_tiny_quaternions_are_refused(client, world):
-    for q in ([0, 0, 0, 0], [1e-300, 0, 0, 0]):
+    for q in ([0, 0, 0, 0], [1e-300, 0, 0, 0], [1e-10, 0, 0, 0]):
         body = {"name": "f", "kind": "frame", "pose": {"position": [0, 0, 0], "quaternion": q}}
         problem = refused(client.post(f"{world}/nodes", json=body), 422, "invalid_geometry")
         assert "zero length" in problem["detail"]
