@@ -36,7 +36,7 @@ that applies with no changes and exports again to the same text.
 from __future__ import annotations
 
 import difflib
-from collections.abc import Callable, Iterable, Mapping
+from collections.abc import Callable, Hashable, Iterable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path as FilePath
 from typing import Any
@@ -245,18 +245,27 @@ class _Marked:
         self._constructor = yaml.SafeLoader("")
         try:
             root = yaml.compose(text, Loader=yaml.SafeLoader)
+            self.data = {} if root is None else self._build(root, ())
         except yaml.MarkedYAMLError as exc:
             mark = exc.problem_mark
             where = f"{source}:{mark.line + 1}:{mark.column + 1}" if mark else source
             raise CellFileError(f"{where}: not valid YAML: {exc.problem}") from None
-        self.data = {} if root is None else self._build(root, ())
+        except yaml.reader.ReaderError as exc:  # a character YAML does not allow
+            before = text[: exc.position]
+            line, column = before.count("\n") + 1, len(before) - before.rfind("\n")
+            raise CellFileError(
+                f"{source}:{line}:{column}: not valid YAML: character U+{exc.character:04X} "
+                f"is not allowed ({exc.reason})"
+            ) from None
 
     def _build(self, node: yaml.Node, path: Path) -> Any:
         self.marks[path] = (node.start_mark.line + 1, node.start_mark.column + 1)
         if isinstance(node, yaml.MappingNode):
             out: dict[Any, Any] = {}
             for key_node, value_node in node.value:
-                key = self._constructor.construct_object(key_node)
+                key = self._scalar(key_node)
+                if not isinstance(key, Hashable):
+                    raise self.error(path, "a key must be a name, not a list or mapping", key_node)
                 if key in out:
                     raise self.error(path + (key,), f"{key!r} is given twice", key_node)
                 self.marks[path + (key, "__key__")] = (
@@ -267,7 +276,15 @@ class _Marked:
             return out
         if isinstance(node, yaml.SequenceNode):
             return [self._build(item, path + (i,)) for i, item in enumerate(node.value)]
-        return self._constructor.construct_object(node)
+        return self._scalar(node)
+
+    def _scalar(self, node: yaml.Node) -> Any:
+        try:
+            return self._constructor.construct_object(node)
+        except yaml.MarkedYAMLError:
+            raise  # named with its place by __init__
+        except (ValueError, TypeError, OverflowError) as exc:  # e.g. a bad !!timestamp
+            raise self.error((), f"cannot read {node.value!r}: {exc}", node) from None
 
     def where(self, path: Path, key: bool = False) -> str:
         probe = path + ("__key__",) if key else path
@@ -310,6 +327,14 @@ def _numbers(doc: _Marked, path: Path, value: Any, shape: tuple[int, ...], what:
     if array.shape != shape or not np.all(np.isfinite(array)):
         raise doc.error(path, f"{what} must be {shape} finite numbers, got {value!r}")
     return array
+
+
+def _any_numbers(doc: _Marked, path: Path, value: Any, what: str) -> np.ndarray:
+    """``value`` as a float array of whatever shape (the caller checks it)."""
+    try:
+        return np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        raise doc.error(path, f"{what} must be a number or a list of numbers") from None
 
 
 def _units(
@@ -474,7 +499,9 @@ def _features(doc: _Marked, path: Path, value: Any, length: float) -> dict[str, 
             )
         nominal = _mapping(doc, where + ("nominal",), item.get("nominal"), "nominal")
         scaled = {
-            k: (np.asarray(v, dtype=float) * length).tolist() if k in FEATURE_LENGTHS else v
+            k: (_any_numbers(doc, where + ("nominal", k), v, k) * length).tolist()
+            if k in FEATURE_LENGTHS
+            else v
             for k, v in nominal.items()
         }
         try:
@@ -483,7 +510,8 @@ def _features(doc: _Marked, path: Path, value: Any, length: float) -> dict[str, 
             raise doc.error(where + ("nominal",), f"feature {name!r}: {exc}") from None
         tolerance = item.get("tolerance")
         if tolerance is not None:
-            tolerance = float(tolerance) * length
+            tolerance = float(_numbers(doc, where + ("tolerance",), tolerance, (), "tolerance"))
+            tolerance *= length
         out[str(name)] = {"kind": kind, "nominal": canonical, "tolerance": tolerance}
     return out
 

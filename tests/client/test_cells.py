@@ -161,6 +161,18 @@ BAD = {
         "did you mean 'affixment'",
     ),
     "bad yaml": ("      table:\n", "      table:\n     - oops  # <\n", "not valid YAML"),
+    # Found by atheris (tests/fuzz): these escaped as PyYAML's own errors.
+    "control character": ("      table:\n", "      table:\x1b  # <\n", "U+001B is not allowed"),
+    "bad timestamp": (
+        "units: {length: mm,",
+        "units: !!timestamp 2020-13-45  # <\nx: {length: mm,",
+        "month must be",
+    ),
+    "list as a key": (
+        "      table:\n",
+        "      ? [1, 2]  # <\n      : 1\n      table:\n",
+        "a key must be a name",
+    ),
     "bad pose": (
         "        pose: {position: [0, 0, 0], quaternion: [0, 0, 0, 1]}\n      carriage",
         "        pose: {position: [0, 0, 0], quaternion: [0, 0, 0]}  # <\n      carriage",
@@ -287,3 +299,19 @@ def test_a_device_from_a_urdf_file_named_in_the_cell(rw, world, tmp_path):
     cell.write_text(cell.read_text().replace("two.urdf", "missing.urdf"))
     with pytest.raises(CellFileError, match="cannot read the URDF"):
         load_cell(cell.read_text(), source=str(cell))
+
+
+@pytest.mark.parametrize(
+    ("old", "new", "words"),
+    [
+        ("offset: -40}", "offset: [a, b]}", "offset must be a number"),
+        ("tolerance: 0.05", "tolerance: tight", "tolerance must be numbers"),
+    ],
+)
+def test_feature_numbers_that_are_not_numbers_name_the_line(old, new, words):
+    # Found by atheris (tests/fuzz): a ValueError escaped from the unit scaling.
+    text = FEATURE_CELL.replace("{world}", "w")
+    assert old in text
+    with pytest.raises(CellFileError) as caught:
+        load_cell(text.replace(old, new), source="cell.yaml")
+    assert str(caught.value).startswith("cell.yaml:") and words in str(caught.value)
