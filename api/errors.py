@@ -14,9 +14,11 @@ from sqlalchemy.exc import IntegrityError
 from starlette.exceptions import HTTPException as StarletteHTTPException
 
 from rworld.errors import (
+    AuthenticationError,
     ConflictError,
     InputError,
     NotFoundError,
+    PermissionDeniedError,
     RworldError,
     StaleVersionError,
 )
@@ -25,11 +27,16 @@ log = logging.getLogger("rworld.api")
 
 PROBLEM_JSON = "application/problem+json"
 TYPE_BASE = "https://rworld.dev/problems/"
+WWW_AUTHENTICATE = 'Bearer realm="rworld"'
 
 
 def status_of(error: RworldError) -> int:
     if isinstance(error, NotFoundError):
         return 404
+    if isinstance(error, AuthenticationError):
+        return 401
+    if isinstance(error, PermissionDeniedError):
+        return 403
     if isinstance(error, StaleVersionError) and error.extra.get("precondition"):
         return 412
     if isinstance(error, ConflictError):
@@ -60,9 +67,11 @@ def _extra(error: RworldError) -> dict[str, Any]:
 
 async def on_rworld_error(request: Request, exc: Exception) -> JSONResponse:
     assert isinstance(exc, RworldError)
-    return problem(
-        status_of(exc), exc.title, exc.message, exc.code, request.url.path, **_extra(exc)
-    )
+    status = status_of(exc)
+    response = problem(status, exc.title, exc.message, exc.code, request.url.path, **_extra(exc))
+    if status == 401:
+        response.headers["WWW-Authenticate"] = WWW_AUTHENTICATE
+    return response
 
 
 def describe_validation_errors(errors: list[dict[str, Any]]) -> str:

@@ -12,10 +12,20 @@ from fastapi.middleware.cors import CORSMiddleware
 from fastapi.staticfiles import StaticFiles
 
 from api import errors
+from api.auth import AUTH_RESPONSES, Authentication, TokenCache
 from api.fastpath import PoseLookupFastPath
 from api.limits import BodySizeLimit
 from api.persistence import db
-from api.routers import calibration, devices, geometry, health, history, nodes, worlds
+from api.routers import (
+    calibration,
+    devices,
+    geometry,
+    health,
+    history,
+    nodes,
+    tokens,
+    worlds,
+)
 from api.services import demo
 from api.services.store import ChangeProbe, TreeCache
 from api.settings import Settings
@@ -62,13 +72,18 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         with app.state.sessionmaker() as session:
             demo.seed_if_empty(session, app.state.tree_cache)
     errors.install(app)
-    routers = [health.router, worlds.router, nodes.router, nodes.lookups, devices.router]
-    for router in (*routers, calibration.router, history.router, geometry.router):
-        app.include_router(router, prefix=API_PREFIX)
+    app.include_router(health.router, prefix=API_PREFIX)
+    guarded = [worlds.router, nodes.router, nodes.lookups, devices.router, calibration.router]
+    for router in (*guarded, history.router, geometry.router, tokens.router):
+        app.include_router(router, prefix=API_PREFIX, responses=AUTH_RESPONSES)
     app.mount("/viewer", StaticFiles(directory=VIEWER, html=True), name="viewer")
-    # Outermost last: CORS (and later authentication) must wrap the lookup fast path.
+    # Outermost last: authentication and CORS must wrap the lookup fast path, and CORS
+    # must answer preflight requests (which carry no token) before authentication.
     app.add_middleware(PoseLookupFastPath, prefix=f"{API_PREFIX}/worlds/")
     app.add_middleware(BodySizeLimit, max_bytes=settings.max_body_bytes)
+    if settings.auth == "tokens":
+        app.state.token_cache = TokenCache(app.state.sessionmaker, settings.token_cache_seconds)
+        app.add_middleware(Authentication, cache=app.state.token_cache)
     if settings.cors_origins:
         app.add_middleware(
             CORSMiddleware,

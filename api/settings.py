@@ -6,6 +6,7 @@ import os
 from dataclasses import dataclass, field
 
 DEFAULT_DATABASE_URL = "sqlite:///rworld.db"
+AUTH_MODES = ("open", "tokens")
 
 
 @dataclass(frozen=True)
@@ -15,6 +16,11 @@ class Settings:
     ``database_url`` is a SQLAlchemy URL: ``sqlite:///path.db`` (the default, a
     file next to where the service runs) or ``postgresql+psycopg://...``.
     ``max_body_bytes`` caps a request body (413 beyond it).
+
+    ``auth`` is ``"open"`` (no tokens; every caller acts as an admin: a single user
+    on loopback, where ``rworld serve`` refuses any other address) or ``"tokens"``
+    (every request but health and the docs needs ``Authorization: Bearer``).
+    ``cors_origins`` lists the browser origins allowed to call the API; none by default.
     """
 
     database_url: str = DEFAULT_DATABASE_URL
@@ -24,6 +30,13 @@ class Settings:
     seed_demo: bool = False
     sqlite_busy_timeout_ms: int = 10_000
     cors_origins: tuple[str, ...] = field(default_factory=tuple)
+    auth: str = "open"
+    #: How long a process trusts its copy of the live tokens (a revocation's delay).
+    token_cache_seconds: float = 2.0
+
+    def __post_init__(self) -> None:
+        if self.auth not in AUTH_MODES:
+            raise ValueError(f"auth must be one of {', '.join(AUTH_MODES)}, not {self.auth!r}")
 
     @classmethod
     def from_env(cls, **overrides: object) -> Settings:
@@ -33,5 +46,9 @@ class Settings:
             env["database_url"] = url
         if limit := os.environ.get("RWORLD_MAX_BODY_BYTES"):
             env["max_body_bytes"] = int(limit)
+        if auth := os.environ.get("RWORLD_AUTH"):
+            env["auth"] = auth
+        if origins := os.environ.get("RWORLD_CORS_ORIGINS"):
+            env["cors_origins"] = tuple(o.strip() for o in origins.split(",") if o.strip())
         env.update({k: v for k, v in overrides.items() if v is not None})
         return cls(**env)  # type: ignore[arg-type]

@@ -48,6 +48,8 @@ def _error_classes() -> dict[str, type[errors.RworldError]]:
 
 _BY_CODE = _error_classes()
 _BY_STATUS: dict[int, type[errors.RworldError]] = {
+    401: errors.AuthenticationError,
+    403: errors.PermissionDeniedError,
     404: errors.NotFoundError,
     409: errors.ConflictError,
     412: errors.StaleVersionError,
@@ -170,6 +172,9 @@ class Client:
     retries
         How often a failed *connection* is retried; requests that reached the
         service are never repeated.
+    token
+        An API token (``rworld token create``), sent as ``Authorization: Bearer``;
+        not needed by a service running open on loopback.
     """
 
     def __init__(
@@ -179,9 +184,11 @@ class Client:
         timeout: float = 30.0,
         retries: int = 3,
         transport: httpx.BaseTransport | None = None,
+        token: str | None = None,
     ) -> None:
         self._http = httpx.Client(
             base_url=base_url.rstrip("/") + "/api/v1",
+            headers={"Authorization": f"Bearer {token}"} if token else None,
             timeout=timeout,
             transport=transport or httpx.HTTPTransport(retries=retries),
         )

@@ -7,6 +7,8 @@ right. ``api/errors.py`` maps the tree to HTTP once::
     RworldError
     ├── NotFoundError                        404  unknown world, node, feature
     ├── FutureEventError                     400  a change feed resumed from an unseen id
+    ├── AuthenticationError                  401  no token, or one the service does not know
+    ├── PermissionDeniedError                403  the token's role may not do this
     ├── ConflictError                        409
     │   ├── DuplicateNameError                    a name already taken
     │   ├── AffixmentCycleError                   an attach that would close a loop
@@ -48,6 +50,16 @@ class NotFoundError(RworldError):
 class FutureEventError(RworldError):
     code = "future_event"
     title = "Event not reached"
+
+
+class AuthenticationError(RworldError):
+    code = "unauthenticated"
+    title = "Authentication required"
+
+
+class PermissionDeniedError(RworldError):
+    code = "forbidden"
+    title = "Forbidden"
 
 
 class ConflictError(RworldError):

@@ -6,6 +6,7 @@ from typing import Annotated, Any
 
 from fastapi import APIRouter, Query, Response, status
 
+from api.auth import Role, allow
 from api.deps import CacheDep, IfMatch, SessionDep
 from api.routers.nodes import ERRORS
 from api.schemas.calibration import (
@@ -28,6 +29,7 @@ router = APIRouter(prefix="/worlds/{world}", tags=["calibration"])
     status_code=status.HTTP_201_CREATED,
     responses=ERRORS,
     summary="Add a feature to a node (nominal geometry in the node's frame)",
+    dependencies=allow(Role.engineer),
 )
 def create_feature(
     world: str,
@@ -44,17 +46,32 @@ def create_feature(
     return out
 
 
-@router.get("/nodes/{name}/features", responses=ERRORS, summary="A node's features")
+@router.get(
+    "/nodes/{name}/features",
+    responses=ERRORS,
+    summary="A node's features",
+    dependencies=allow(Role.reader),
+)
 def node_features(world: str, name: str, session: SessionDep, cache: CacheDep) -> list[Any]:
     return service.list_features(session, cache, world, name)
 
 
-@router.get("/features", responses=ERRORS, summary="Every feature of the world")
+@router.get(
+    "/features",
+    responses=ERRORS,
+    summary="Every feature of the world",
+    dependencies=allow(Role.reader),
+)
 def features(world: str, session: SessionDep, cache: CacheDep) -> list[Any]:
     return service.list_features(session, cache, world, None)
 
 
-@router.get("/features/{feature}", responses=ERRORS, summary="A feature and its latest measurement")
+@router.get(
+    "/features/{feature}",
+    responses=ERRORS,
+    summary="A feature and its latest measurement",
+    dependencies=allow(Role.reader),
+)
 def get_feature(world: str, feature: str, session: SessionDep, cache: CacheDep) -> dict[str, Any]:
     return service.get_feature(session, cache, world, feature)
 
@@ -64,6 +81,7 @@ def get_feature(world: str, feature: str, session: SessionDep, cache: CacheDep) 
     status_code=status.HTTP_204_NO_CONTENT,
     responses=ERRORS,
     summary="Delete a feature and its measurements",
+    dependencies=allow(Role.engineer),
 )
 def delete_feature(world: str, feature: str, session: SessionDep, cache: CacheDep) -> Response:
     service.delete_feature(session, cache, world, feature)
@@ -75,6 +93,7 @@ def delete_feature(world: str, feature: str, session: SessionDep, cache: CacheDe
     status_code=status.HTTP_201_CREATED,
     responses=ERRORS,
     summary="Measure a feature: probe points in the world frame, fitted and kept",
+    dependencies=allow(Role.operator),
 )
 def add_measurement(
     world: str, feature: str, body: MeasurementCreate, session: SessionDep, cache: CacheDep
@@ -93,7 +112,10 @@ def add_measurement(
 
 
 @router.get(
-    "/features/{feature}/measurements", responses=ERRORS, summary="A feature's measurements"
+    "/features/{feature}/measurements",
+    responses=ERRORS,
+    summary="A feature's measurements",
+    dependencies=allow(Role.reader),
 )
 def measurements(
     world: str,
@@ -110,6 +132,7 @@ def measurements(
     "/nodes/{name}/calibrate",
     responses=ERRORS,
     summary="A node's frame from its features' latest measurements (C1/C2); apply to correct",
+    dependencies=allow(Role.engineer),
 )
 def calibrate(
     world: str,
@@ -134,7 +157,12 @@ def calibrate(
     )
 
 
-@router.get("/nodes/{name}/calibrations", responses=ERRORS, summary="A node's calibration history")
+@router.get(
+    "/nodes/{name}/calibrations",
+    responses=ERRORS,
+    summary="A node's calibration history",
+    dependencies=allow(Role.reader),
+)
 def calibrations(world: str, name: str, session: SessionDep, cache: CacheDep) -> list[Any]:
     return service.history(session, cache, world, name)
 
@@ -143,6 +171,7 @@ def calibrations(world: str, name: str, session: SessionDep, cache: CacheDep) ->
     "/nodes/{name}/revert",
     responses=ERRORS,
     summary="Put a node back at its nominal pose or an earlier calibration",
+    dependencies=allow(Role.engineer),
 )
 def revert(
     world: str,
@@ -161,6 +190,7 @@ def revert(
     "/nodes/{name}/condition",
     responses=ERRORS,
     summary="Move an auxiliary frame by the smallest motion meeting a condition (C3-C13)",
+    dependencies=allow(Role.engineer),
 )
 def condition(
     world: str,
@@ -187,6 +217,7 @@ def condition(
     "/nodes/{name}/locate",
     responses=ERRORS,
     summary="Locate a node from contacts on its features (document 000): preview or apply",
+    dependencies=allow(Role.engineer),
 )
 def locate(
     world: str,

@@ -6,6 +6,7 @@ from typing import Annotated, Any
 
 from fastapi import APIRouter, Query, Request, Response, status
 
+from api.auth import Role, allow
 from api.deps import CacheDep, SessionDep, in_worker
 from api.routers.nodes import ERRORS
 from api.schemas.devices import (
@@ -26,13 +27,23 @@ from api.services import devices as service
 router = APIRouter(prefix="/worlds/{world}", tags=["devices"])
 
 
-@router.get("/devices", response_model=list[DeviceOut], responses=ERRORS, summary="List devices")
+@router.get(
+    "/devices",
+    response_model=list[DeviceOut],
+    responses=ERRORS,
+    summary="List devices",
+    dependencies=allow(Role.reader),
+)
 def list_devices(world: str, session: SessionDep, cache: CacheDep) -> list[dict[str, Any]]:
     return service.list_devices(session, cache, world)
 
 
 @router.get(
-    "/devices/{name}", response_model=DeviceOut, responses=ERRORS, summary="A device's chain"
+    "/devices/{name}",
+    response_model=DeviceOut,
+    responses=ERRORS,
+    summary="A device's chain",
+    dependencies=allow(Role.reader),
 )
 def get_device(world: str, name: str, session: SessionDep, cache: CacheDep) -> dict[str, Any]:
     return service.get_device(session, cache, world, name)
@@ -43,6 +54,7 @@ def get_device(world: str, name: str, session: SessionDep, cache: CacheDep) -> d
     response_model=JointValuesOut,
     responses=ERRORS,
     summary="A device's joint values",
+    dependencies=allow(Role.reader),
 )
 async def get_joints(world: str, name: str, request: Request) -> dict[str, Any]:
     return await in_worker(request, service.get_joints, world, name)
@@ -53,6 +65,7 @@ async def get_joints(world: str, name: str, request: Request) -> dict[str, Any]:
     response_model=JointValuesOut,
     responses=ERRORS,
     summary="Set the joint values; links, TCPs and all affixed to them follow",
+    dependencies=allow(Role.operator),
 )
 async def set_joints(world: str, name: str, body: JointValues, request: Request) -> dict[str, Any]:
     return await in_worker(request, service.set_joints, world, name, body.values)
@@ -63,6 +76,7 @@ async def set_joints(world: str, name: str, body: JointValues, request: Request)
     response_model=JacobianOut,
     responses=ERRORS,
     summary="The geometric Jacobian (6×n) of a TCP at the current joint values",
+    dependencies=allow(Role.reader),
 )
 def get_jacobian(
     world: str,
@@ -82,6 +96,7 @@ def get_jacobian(
     response_model=TorquesOut,
     responses=ERRORS,
     summary="Joint torques by recursive Newton-Euler for given motion and gravity",
+    dependencies=allow(Role.reader),
 )
 def dynamics(
     world: str, name: str, body: DynamicsRequest, session: SessionDep, cache: CacheDep
@@ -103,6 +118,7 @@ def dynamics(
     response_model=TorquesOut,
     responses=ERRORS,
     summary="Quasi-static joint torques for a wrench at a TCP (Jᵀ w)",
+    dependencies=allow(Role.reader),
 )
 def static_torques(
     world: str, name: str, body: WrenchRequest, session: SessionDep, cache: CacheDep
@@ -116,6 +132,7 @@ def static_torques(
     response_model=NodeOut,
     responses=ERRORS,
     summary="Build a device from a URDF: links, joints, limits, inertials",
+    dependencies=allow(Role.engineer),
 )
 def import_urdf(
     world: str, body: UrdfImport, session: SessionDep, cache: CacheDep, response: Response
@@ -140,6 +157,7 @@ def import_urdf(
     response_model=SensorReadingOut,
     responses=ERRORS,
     summary="A sensor's simulated reading by interference, and the objects that caused it",
+    dependencies=allow(Role.reader),
 )
 def sensor_reading(world: str, name: str, session: SessionDep, cache: CacheDep) -> dict[str, Any]:
     return service.sensor_reading(session, cache, world, name)

@@ -11,6 +11,7 @@ from fastapi.exceptions import RequestValidationError
 from pydantic import ValidationError
 from starlette.concurrency import run_in_threadpool
 
+from api.auth import Role, allow
 from api.schemas.common import Problem
 from api.schemas.geometry import (
     ContactSetCheckOut,
@@ -27,7 +28,7 @@ from rworld.errors import InvalidGeometryError
 from rworld.geometry.fitting import fit_feature
 from rworld.geometry.transforms import stack_points
 
-router = APIRouter(prefix="/geometry", tags=["geometry"])
+router = APIRouter(prefix="/geometry", tags=["geometry"], dependencies=allow(Role.reader))
 
 INVALID: dict[int | str, dict[str, Any]] = {
     422: {"model": Problem, "description": "Invalid or degenerate input, with what is missing"}

@@ -12,6 +12,7 @@ from fastapi import APIRouter, Header, Query, Request
 from fastapi.responses import StreamingResponse
 from starlette.concurrency import run_in_threadpool
 
+from api.auth import Role, allow
 from api.deps import SessionDep
 from api.routers.nodes import ERRORS
 from api.schemas.common import Problem
@@ -19,7 +20,7 @@ from api.schemas.nodes import PoseLookup
 from api.services import history as service
 from rworld.errors import InputError, RworldError
 
-router = APIRouter(prefix="/worlds/{world}", tags=["history"])
+router = APIRouter(prefix="/worlds/{world}", tags=["history"], dependencies=allow(Role.reader))
 
 POLL_SECONDS = 0.25
 KEEPALIVE_SECONDS = 15.0

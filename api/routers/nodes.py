@@ -7,6 +7,7 @@ from typing import Annotated, Any
 
 from fastapi import APIRouter, Query, Response, status
 
+from api.auth import Role, allow
 from api.deps import CacheDep, IfMatch, SessionDep
 from api.schemas.common import Problem
 from api.schemas.nodes import (
@@ -28,7 +29,7 @@ from rworld.errors import RworldError
 from rworld.model.tree import Node
 
 router = APIRouter(prefix="/worlds/{world}", tags=["nodes"])
-lookups = APIRouter(prefix="/worlds/{world}", tags=["poses"])
+lookups = APIRouter(prefix="/worlds/{world}", tags=["poses"], dependencies=allow(Role.reader))
 
 ERRORS: dict[int | str, dict[str, Any]] = {
     404: {"model": Problem, "description": "Unknown world or node"},
@@ -61,6 +62,7 @@ def _etag(response: Response, node: dict[str, Any]) -> dict[str, Any]:
     response_model=NodeOut,
     responses=ERRORS,
     summary="Create a node",
+    dependencies=allow(Role.engineer),
 )
 def create_node(
     world: str, body: NodeCreate, session: SessionDep, cache: CacheDep, response: Response
@@ -76,6 +78,7 @@ def create_node(
     response_model=NodeBatchOut,
     responses=ERRORS,
     summary="Create many nodes in one transaction (all or nothing)",
+    dependencies=allow(Role.engineer),
 )
 def create_nodes(world: str, body: NodeBatch, session: SessionDep, cache: CacheDep) -> dict:
     nodes = []
@@ -89,7 +92,13 @@ def create_nodes(world: str, body: NodeBatch, session: SessionDep, cache: CacheD
     return service.create_nodes(session, cache, world, nodes)
 
 
-@router.get("/nodes", response_model=list[NodeOut], responses=ERRORS, summary="List nodes")
+@router.get(
+    "/nodes",
+    response_model=list[NodeOut],
+    responses=ERRORS,
+    summary="List nodes",
+    dependencies=allow(Role.reader),
+)
 def list_nodes(
     world: str,
     session: SessionDep,
@@ -100,7 +109,13 @@ def list_nodes(
     return service.list_nodes(session, cache, world, kind, parent)
 
 
-@router.get("/nodes/{name}", response_model=NodeOut, responses=ERRORS, summary="Get a node")
+@router.get(
+    "/nodes/{name}",
+    response_model=NodeOut,
+    responses=ERRORS,
+    summary="Get a node",
+    dependencies=allow(Role.reader),
+)
 def get_node(
     world: str, name: str, session: SessionDep, cache: CacheDep, response: Response
 ) -> dict[str, Any]:
@@ -112,6 +127,7 @@ def get_node(
     response_model=NodeOut,
     responses=ERRORS,
     summary="Edit a node: properties, nominal and current pose relative to its parent",
+    dependencies=allow(Role.engineer),
 )
 def patch_node(
     world: str,
@@ -134,6 +150,7 @@ def patch_node(
     response_model=DeleteOut,
     responses=ERRORS,
     summary="Delete a node (409 while it has children, unless cascade=true)",
+    dependencies=allow(Role.engineer),
 )
 def delete_node(
     world: str,
@@ -151,6 +168,7 @@ def delete_node(
     response_model=MoveOut,
     responses=ERRORS,
     summary="Move a node; descendants follow, a rigid assembly moves as one",
+    dependencies=allow(Role.operator),
 )
 def move_node(
     world: str,
@@ -175,7 +193,11 @@ def move_node(
 
 
 @router.post(
-    "/nodes/{name}/attach", response_model=NodeOut, responses=ERRORS, summary="Re-parent a node"
+    "/nodes/{name}/attach",
+    response_model=NodeOut,
+    responses=ERRORS,
+    summary="Re-parent a node",
+    dependencies=allow(Role.operator),
 )
 def attach_node(
     world: str,
@@ -204,6 +226,7 @@ def attach_node(
     response_model=NodeOut,
     responses=ERRORS,
     summary="Release a node to the world, keeping its world pose",
+    dependencies=allow(Role.operator),
 )
 def detach_node(
     world: str,
@@ -217,7 +240,13 @@ def detach_node(
     return _etag(response, node)
 
 
-@router.get("/tree", response_model=TreeOut, responses=ERRORS, summary="The nested tree")
+@router.get(
+    "/tree",
+    response_model=TreeOut,
+    responses=ERRORS,
+    summary="The nested tree",
+    dependencies=allow(Role.reader),
+)
 def get_tree(world: str, session: SessionDep, cache: CacheDep) -> dict[str, Any]:
     return service.tree_out(session, cache, world)
 

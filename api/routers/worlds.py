@@ -6,6 +6,7 @@ from typing import Any
 
 from fastapi import APIRouter, Response, status
 
+from api.auth import Role, allow
 from api.deps import CacheDep, SessionDep
 from api.schemas.common import Problem
 from api.schemas.worlds import WorldCreate, WorldList, WorldOut
@@ -24,6 +25,7 @@ NOT_FOUND: dict[int | str, dict[str, Any]] = {
     response_model=WorldOut,
     responses={409: {"model": Problem, "description": "Name taken"}},
     summary="Create a world",
+    dependencies=allow(Role.admin),
 )
 def create_world(body: WorldCreate, session: SessionDep, response: Response) -> dict:
     world = service.create_world(session, body.name)
@@ -31,12 +33,18 @@ def create_world(body: WorldCreate, session: SessionDep, response: Response) -> 
     return world
 
 
-@router.get("", response_model=WorldList, summary="List worlds")
+@router.get("", response_model=WorldList, summary="List worlds", dependencies=allow(Role.reader))
 def list_worlds(session: SessionDep) -> dict:
     return {"worlds": service.list_worlds(session)}
 
 
-@router.get("/{world}", response_model=WorldOut, responses=NOT_FOUND, summary="Get a world")
+@router.get(
+    "/{world}",
+    response_model=WorldOut,
+    responses=NOT_FOUND,
+    summary="Get a world",
+    dependencies=allow(Role.reader),
+)
 def get_world(world: str, session: SessionDep) -> dict:
     return service.get_world(session, world)
 
@@ -46,6 +54,7 @@ def get_world(world: str, session: SessionDep) -> dict:
     status_code=status.HTTP_204_NO_CONTENT,
     responses=NOT_FOUND,
     summary="Delete a world and everything in it",
+    dependencies=allow(Role.admin),
 )
 def delete_world(world: str, session: SessionDep, cache: CacheDep) -> Response:
     service.delete_world(session, cache, world)

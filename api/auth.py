@@ -1,0 +1,230 @@
+"""Who may do what: Bearer tokens and four roles.
+
+* :class:`Authentication` (ASGI middleware, outside the lookup fast path) turns the
+  ``Authorization: Bearer`` header into a :class:`Principal`, or answers 401.
+* :func:`allow` is each route's dependency: the least role the route needs, else 403.
+  It also puts the bearer scheme into the OpenAPI document, so /docs can authorise.
+
+In open mode (a single user on loopback) there is no middleware and every request
+acts as an admin. Reader-level lookups need only a valid token, so the fast path,
+which answers pose lookups before routing, needs no role check of its own.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from dataclasses import dataclass
+from enum import IntEnum
+from typing import Annotated, Any
+from urllib.parse import parse_qsl
+
+from fastapi import Depends, Request
+from fastapi.routing import APIRoute
+from fastapi.security import HTTPAuthorizationCredentials, HTTPBearer
+from sqlalchemy.orm import Session, sessionmaker
+from starlette.concurrency import run_in_threadpool
+from starlette.types import ASGIApp, Receive, Scope, Send
+
+from api.errors import PROBLEM_JSON, TYPE_BASE, WWW_AUTHENTICATE
+from api.schemas.common import Problem
+from api.services import tokens
+from rworld.errors import AuthenticationError, PermissionDeniedError
+
+
+class Role(IntEnum):
+    """Ordered: each role may do everything the roles below it may."""
+
+    reader = 1  # lookups, tree, events, pure computations
+    operator = 2  # moves, attach/detach, joint values, measurements
+    engineer = 3  # calibrate, condition, locate, revert, node and feature edits
+    admin = 4  # worlds and tokens
+
+
+@dataclass(frozen=True)
+class Principal:
+    token_id: int | None
+    name: str
+    role: Role
+
+
+OPEN_ACCESS = Principal(None, "open access", Role.admin)
+
+PUBLIC_PATHS = frozenset(
+    {"/api/v1/health", "/docs", "/docs/oauth2-redirect", "/redoc", "/openapi.json"}
+)
+"""Served without a token: the health probe and the API's own documentation."""
+PUBLIC_PREFIXES = ("/viewer",)
+"""The viewer's static files (the viewer then calls the API with a token)."""
+
+
+class TokenCache:
+    """The live tokens, read from the database at most every ``ttl`` seconds.
+
+    A token created on another process works at once (an unknown secret forces a
+    reload, at most every ``miss_interval`` seconds, so wrong tokens cannot hammer the
+    database); a revoked one stops working within ``ttl`` on every process.
+    """
+
+    def __init__(
+        self, make_session: sessionmaker[Session], ttl: float = 2.0, miss_interval: float = 0.25
+    ) -> None:
+        self._make_session = make_session
+        self.ttl = ttl
+        self.miss_interval = miss_interval
+        self._by_digest: dict[str, Principal] = {}
+        self._loaded_at = float("-inf")
+
+    def reload(self) -> None:
+        with self._make_session() as session:
+            live = tokens.active_roles(session)
+        self._by_digest = {
+            digest: Principal(token_id, name, Role[role])
+            for digest, (token_id, name, role) in live.items()
+        }
+        self._loaded_at = time.monotonic()
+
+    def _age(self) -> float:
+        return time.monotonic() - self._loaded_at
+
+    async def principal(self, secret: str) -> Principal | None:
+        if self._age() > self.ttl:
+            await run_in_threadpool(self.reload)
+        digest = tokens.sha256_of(secret)
+        found = self._by_digest.get(digest)
+        if found is None and self._age() > self.miss_interval:
+            await run_in_threadpool(self.reload)
+            found = self._by_digest.get(digest)
+        return found
+
+
+def bearer_secret(scope: Scope) -> str | None:
+    """The token of ``Authorization: Bearer``, or for GET (EventSource cannot set
+    headers) of the ``access_token`` query parameter (RFC 6750 §2.3)."""
+    for key, value in scope.get("headers", ()):
+        if key == b"authorization":
+            scheme, _, secret = value.decode("latin-1").partition(" ")
+            return secret.strip() if scheme.lower() == "bearer" else ""
+    if scope.get("method") == "GET" and b"access_token=" in scope.get("query_string", b""):
+        query = dict(parse_qsl(scope["query_string"].decode("latin-1")))
+        return query.get("access_token")
+    return None
+
+
+class Authentication:
+    """ASGI middleware: a valid token, or a 401 problem; the principal goes into
+    ``scope["state"]["principal"]`` (``request.state.principal``)."""
+
+    def __init__(self, app: ASGIApp, cache: TokenCache) -> None:
+        self.app = app
+        self.cache = cache
+
+    async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
+        if scope["type"] != "http" or _is_public(scope["path"]):
+            await self.app(scope, receive, send)
+            return
+        secret = bearer_secret(scope)
+        if not secret:
+            await _unauthenticated(
+                scope,
+                send,
+                "this request needs an API token: send `Authorization: Bearer <token>`; "
+                "an admin creates one with `rworld token create --role reader --name NAME`",
+            )
+            return
+        principal = await self.cache.principal(secret)
+        if principal is None:
+            await _unauthenticated(
+                scope,
+                send,
+                "the token is not known to this service or was revoked; "
+                "ask an admin for a new one (`rworld token create`)",
+                error="invalid_token",
+            )
+            return
+        scope.setdefault("state", {})["principal"] = principal
+        await self.app(scope, receive, send)
+
+
+def _is_public(path: str) -> bool:
+    return path in PUBLIC_PATHS or path.startswith(PUBLIC_PREFIXES)
+
+
+async def _unauthenticated(scope: Scope, send: Send, detail: str, error: str = "") -> None:
+    body = json.dumps(
+        {
+            "type": TYPE_BASE + "unauthenticated",
+            "title": "Authentication required",
+            "status": 401,
+            "detail": detail,
+            "code": "unauthenticated",
+            "instance": scope.get("path"),
+        }
+    ).encode()
+    challenge = WWW_AUTHENTICATE + (f', error="{error}"' if error else "")
+    await send(
+        {
+            "type": "http.response.start",
+            "status": 401,
+            "headers": [
+                (b"content-type", PROBLEM_JSON.encode()),
+                (b"content-length", str(len(body)).encode()),
+                (b"www-authenticate", challenge.encode()),
+            ],
+        }
+    )
+    await send({"type": "http.response.body", "body": body})
+
+
+_bearer = HTTPBearer(
+    auto_error=False,
+    description="An API token from `rworld token create` (not needed in open mode on loopback).",
+)
+
+
+BearerCredentials = Annotated[HTTPAuthorizationCredentials | None, Depends(_bearer)]
+
+
+def principal_of(request: Request) -> Principal:
+    """The caller; in open mode (no authentication middleware) an admin."""
+    principal: Principal | None = request.scope.get("state", {}).get("principal")
+    if principal is not None:
+        return principal
+    if request.app.state.settings.auth == "open":
+        return OPEN_ACCESS
+    raise AuthenticationError("this request needs an API token: send `Authorization: Bearer`")
+
+
+def allow(role: Role) -> list[Any]:
+    """Route dependencies: the caller needs at least ``role``, else 403."""
+
+    async def check(request: Request, _scheme: BearerCredentials) -> None:
+        principal = principal_of(request)
+        if principal.role < role:
+            raise PermissionDeniedError(
+                f"{request.method} {request.url.path} needs the {role.name} role; the token "
+                f"{principal.name!r} has the {principal.role.name} role. Ask an admin for a "
+                f"token with the {role.name} role (`rworld token create --role {role.name}`)",
+                required_role=role.name,
+                role=principal.role.name,
+            )
+
+    check.__name__ = f"requires_{role.name}"
+    check.required_role = role  # type: ignore[attr-defined]
+    return [Depends(check)]
+
+
+def required_role(route: APIRoute) -> Role | None:
+    """The role a route needs (from its :func:`allow` dependency), or None if public."""
+    for dependency in route.dependant.dependencies:
+        role = getattr(dependency.call, "required_role", None)
+        if role is not None:
+            return Role(role)
+    return None
+
+
+AUTH_RESPONSES: dict[int | str, dict[str, Any]] = {
+    401: {"model": Problem, "description": "No token, or an unknown or revoked one"},
+    403: {"model": Problem, "description": "The token's role may not do this"},
+}
+"""What every guarded operation documents (passed to ``include_router``)."""

@@ -1,0 +1,118 @@
+"""API tokens: created, listed and revoked here, by the CLI and the admin endpoints.
+
+A token is ``rwt_`` and 43 URL-safe characters (256 random bits). Only its SHA-256
+is stored: with that much entropy a fast unsalted hash cannot be reversed by
+guessing, and a slow key-derivation function would cost every request.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import secrets
+from typing import Any
+
+from sqlalchemy import select
+from sqlalchemy.orm import Session
+
+from api.persistence.tables import TokenRow, utcnow
+from api.services.worlds import as_utc
+from rworld.errors import InputError, NotFoundError
+
+ROLES = ("reader", "operator", "engineer", "admin")
+"""Each role may do what the roles before it may."""
+
+SECRET_PREFIX = "rwt_"
+
+
+def sha256_of(secret: str) -> str:
+    return hashlib.sha256(secret.encode()).hexdigest()
+
+
+def token_out(row: TokenRow) -> dict[str, Any]:
+    return {
+        "id": row.id,
+        "name": row.name,
+        "role": row.role,
+        "prefix": row.prefix,
+        "created_at": as_utc(row.created_at),
+        "revoked_at": as_utc(row.revoked_at) if row.revoked_at else None,
+    }
+
+
+def create_token(session: Session, name: str, role: str) -> dict[str, Any]:
+    """A new token of ``role``; the result's ``token`` is the secret, shown only now."""
+    if role not in ROLES:
+        raise InputError(f"unknown role {role!r}; the roles are {', '.join(ROLES)}")
+    if not name.strip():
+        raise InputError("a token needs a name that says who or what uses it")
+    secret = SECRET_PREFIX + secrets.token_urlsafe(32)
+    row = TokenRow(
+        name=name,
+        role=role,
+        secret_sha256=sha256_of(secret),
+        prefix=secret[:8],
+        created_at=utcnow(),
+    )
+    try:
+        session.add(row)
+        session.commit()
+    except BaseException:
+        session.rollback()
+        raise
+    return {**token_out(row), "token": secret}
+
+
+def list_tokens(session: Session, include_revoked: bool = False) -> list[dict[str, Any]]:
+    query = select(TokenRow).order_by(TokenRow.id)
+    if not include_revoked:
+        query = query.where(TokenRow.revoked_at.is_(None))
+    return [token_out(row) for row in session.scalars(query)]
+
+
+def revoke_token(session: Session, token_id: int) -> dict[str, Any]:
+    """Revoke one token (revoking a revoked one again changes nothing)."""
+    row = session.get(TokenRow, token_id)
+    if row is None:
+        raise NotFoundError(f"no token with id {token_id}; `rworld token list` shows them")
+    if row.revoked_at is None:
+        try:
+            row.revoked_at = utcnow()
+            session.commit()
+        except BaseException:
+            session.rollback()
+            raise
+    return token_out(row)
+
+
+def active_roles(session: Session) -> dict[str, tuple[int, str, str]]:
+    """Every live token: SHA-256 of its secret → (id, name, role)."""
+    rows = session.execute(
+        select(TokenRow.secret_sha256, TokenRow.id, TokenRow.name, TokenRow.role).where(
+            TokenRow.revoked_at.is_(None)
+        )
+    )
+    return {digest: (token_id, name, role) for digest, token_id, name, role in rows}
+
+
+def count_active(session: Session) -> int:
+    return len(active_roles(session))
+
+
+def revoke_all_named(session: Session, name: str) -> list[dict[str, Any]]:
+    """Revoke every live token called ``name``."""
+    rows = list(
+        session.scalars(
+            select(TokenRow).where(TokenRow.name == name, TokenRow.revoked_at.is_(None))
+        )
+    )
+    if not rows:
+        raise NotFoundError(f"no live token named {name!r}; `rworld token list` shows them")
+    now = utcnow()
+    try:
+        for row in rows:
+            row.revoked_at = now
+        session.commit()
+    except BaseException:
+        session.rollback()
+        raise
+    return [token_out(row) for row in rows]
