@@ -14,12 +14,13 @@ from __future__ import annotations
 
 import json
 import time
+from collections.abc import Iterable
 from dataclasses import dataclass
 from enum import IntEnum
 from typing import Annotated, Any
 from urllib.parse import parse_qsl
 
-from fastapi import Depends, Request
+from fastapi import Depends, FastAPI, Request
 from fastapi.routing import APIRoute
 from fastapi.security import HTTPAuthorizationCredentials, HTTPBearer
 from sqlalchemy.orm import Session, sessionmaker
@@ -221,6 +222,43 @@ def required_role(route: APIRoute) -> Role | None:
         if role is not None:
             return Role(role)
     return None
+
+
+def route_roles(app: FastAPI) -> dict[tuple[str, str], Role | None]:
+    """(method, path) → the role each API operation needs (None: public)."""
+    try:  # FastAPI ≥ 0.16x keeps included routers nested; this walks them
+        from fastapi.routing import iter_route_contexts
+    except ImportError:  # older FastAPI: app.routes is already flat
+        contexts: Iterable[Any] = app.routes
+    else:
+        contexts = iter_route_contexts(app.routes)
+    roles: dict[tuple[str, str], Role | None] = {}
+    for context in contexts:
+        route = getattr(context, "original_route", context)
+        if isinstance(route, APIRoute):
+            for method in context.methods or ():
+                roles[(method, context.path)] = required_role(route)
+    return roles
+
+
+def document_roles(app: FastAPI) -> None:
+    """Each guarded operation in /openapi.json says which role it needs
+    (``x-rworld-role`` and a line of its description)."""
+    build = app.openapi
+
+    def openapi() -> dict[str, Any]:
+        if app.openapi_schema:
+            return app.openapi_schema
+        schema = build()
+        for (method, path), role in route_roles(app).items():
+            operation = schema["paths"].get(path, {}).get(method.lower())
+            if operation is not None and role is not None:
+                operation["x-rworld-role"] = role.name
+                needs = f"Needs a token with the **{role.name}** role (or higher)."
+                operation["description"] = f"{operation.get('description', '')}\n\n{needs}".strip()
+        return schema
+
+    app.openapi = openapi  # type: ignore[method-assign]
 
 
 AUTH_RESPONSES: dict[int | str, dict[str, Any]] = {

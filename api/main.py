@@ -12,7 +12,7 @@ from fastapi.middleware.cors import CORSMiddleware
 from fastapi.staticfiles import StaticFiles
 
 from api import errors
-from api.auth import AUTH_RESPONSES, Authentication, TokenCache
+from api.auth import AUTH_RESPONSES, Authentication, TokenCache, document_roles
 from api.fastpath import PoseLookupFastPath
 from api.limits import BodySizeLimit
 from api.persistence import db
@@ -76,6 +76,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     guarded = [worlds.router, nodes.router, nodes.lookups, devices.router, calibration.router]
     for router in (*guarded, history.router, geometry.router, tokens.router):
         app.include_router(router, prefix=API_PREFIX, responses=AUTH_RESPONSES)
+    document_roles(app)
     app.mount("/viewer", StaticFiles(directory=VIEWER, html=True), name="viewer")
     # Outermost last: authentication and CORS must wrap the lookup fast path, and CORS
     # must answer preflight requests (which carry no token) before authentication.

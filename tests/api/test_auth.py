@@ -9,10 +9,9 @@ from typing import Any
 
 import numpy as np
 import pytest
-from fastapi.routing import APIRoute, iter_route_contexts
 from fastapi.testclient import TestClient
 
-from api.auth import Role, required_role
+from api.auth import Role, route_roles
 from api.main import create_app
 from api.schemas.geometry import FIXTURE_EXAMPLE
 from api.services import tokens
@@ -323,13 +322,7 @@ POLICY: dict[tuple[str, str], Role] = {
 
 
 def guarded_routes(app: Any) -> dict[tuple[str, str], Role]:
-    routes = {}
-    for context in iter_route_contexts(app.routes):
-        route = context.original_route
-        role = required_role(route) if isinstance(route, APIRoute) else None
-        for method in (context.methods or ()) if role else ():
-            routes[(method, context.path)] = role
-    return routes
+    return {key: role for key, role in route_roles(app).items() if role is not None}
 
 
 def send(client: TestClient, method: str, path: str, call: Call, **headers: str) -> int:
@@ -492,4 +485,5 @@ def test_openapi_declares_the_bearer_scheme_and_the_problems(secured):
     move = document["paths"]["/api/v1/worlds/{world}/nodes/{name}/pose"]["put"]
     assert move["security"] == [{"HTTPBearer": []}]
     assert {"401", "403"} <= set(move["responses"])
+    assert move["x-rworld-role"] == "operator" and "**operator** role" in move["description"]
     assert "security" not in document["paths"]["/api/v1/health"]["get"]
