@@ -236,6 +236,18 @@ class Client:
     def delete_world(self, name: str) -> None:
         self.request("DELETE", self._world(name))
 
+    # -------------------------------------------------------------------- tokens
+    def create_token(self, name: str, role: str) -> dict[str, Any]:
+        """A new API token (admin only); its ``token`` secret is returned only now."""
+        return dict(self.request("POST", "/tokens", json={"name": name, "role": role}))
+
+    def tokens(self, include_revoked: bool = False) -> list[dict[str, Any]]:
+        params = {"include_revoked": "true"} if include_revoked else None
+        return list(self.request("GET", "/tokens", params=params)["tokens"])
+
+    def revoke_token(self, token_id: int) -> dict[str, Any]:
+        return dict(self.request("DELETE", f"/tokens/{int(token_id)}"))
+
     # --------------------------------------------------------------------- nodes
     def create_node(
         self,
