@@ -92,3 +92,35 @@ def test_viewer_shows_the_cell_and_follows_changes(browser, tmp_path: Path):
         page.screenshot(path=str(ARTIFACTS / "viewer.png"))
         assert problems == []
         page.close()
+
+
+def test_viewer_in_token_mode_takes_a_reader_token_from_the_fragment(browser, db_url):
+    from api.persistence import db
+    from api.services import tokens
+
+    db.upgrade(db_url)
+    with db.make_sessionmaker(db.make_engine(db_url))() as session:
+        reader = tokens.create_token(session, "wall-screen", "reader")["token"]
+        operator = tokens.create_token(session, "robot-pc", "operator")["token"]
+    with running_server(db_url, demo=True, env={"RWORLD_AUTH": "tokens"}) as base:
+        page = browser.new_page()  # type: ignore[attr-defined]
+        page.goto(f"{base}/viewer/")
+        page.wait_for_function("document.getElementById('status').textContent !== ''")
+        assert "#token=" in (page.text_content("#status") or "")  # says how to get in
+
+        page.goto(f"{base}/viewer/?world=demo#token={reader}")
+        page.wait_for_selector("body[data-ready=true]", timeout=20_000)
+        assert page.text_content("#node-count") == "8"
+        assert "token" not in page.url  # the secret does not stay in the address bar
+        page.wait_for_function("window.rworldViewer.live()", timeout=10_000)
+        revision = int(page.text_content("#revision") or "0")
+        move = {"pose": {"position": [0.6, 0.4, 0.9], "quaternion": [0, 0, 0, 1]}}
+        httpx.put(
+            f"{base}/api/v1/worlds/demo/nodes/part/pose",
+            json=move,
+            headers={"Authorization": f"Bearer {operator}"},
+        ).raise_for_status()
+        page.wait_for_function(
+            f"document.body.dataset.revision === '{revision + 1}'", timeout=10_000
+        )
+        page.close()

@@ -10,11 +10,26 @@ const $ = (id) => document.getElementById(id);
 
 const state = { world: null, revision: null, nodes: [], selected: null };
 
+// A service in token mode needs a reader token: open /viewer/#token=rwt_... once. The
+// fragment never reaches a server or its logs; the token is kept for this tab only.
+function apiToken() {
+  const fromFragment = new URLSearchParams(location.hash.slice(1)).get("token");
+  if (fromFragment) {
+    sessionStorage.setItem("rworld-token", fromFragment);
+    history.replaceState(null, "", location.pathname + location.search);
+  }
+  return sessionStorage.getItem("rworld-token");
+}
+const TOKEN = apiToken();
+
 async function getJSON(path) {
-  const response = await fetch(API + path, { headers: { accept: "application/json" } });
+  const headers = { accept: "application/json" };
+  if (TOKEN) headers.authorization = `Bearer ${TOKEN}`;
+  const response = await fetch(API + path, { headers });
   if (!response.ok) {
     const problem = await response.json().catch(() => ({}));
-    throw new Error(problem.detail || `${response.status} ${response.statusText}`);
+    const hint = response.status === 401 ? " (open /viewer/#token=<a reader token>)" : "";
+    throw new Error((problem.detail || `${response.status} ${response.statusText}`) + hint);
   }
   return response.json();
 }
@@ -271,7 +286,9 @@ let pending = null;
 
 function follow(world, lastEvent) {
   if (feed) feed.close();
-  feed = new EventSource(`${API}/worlds/${encodeURIComponent(world)}/events?after=${lastEvent}`);
+  // EventSource cannot send headers: the token goes as access_token (GET only).
+  const auth = TOKEN ? `&access_token=${encodeURIComponent(TOKEN)}` : "";
+  feed = new EventSource(`${API}/worlds/${encodeURIComponent(world)}/events?after=${lastEvent}${auth}`);
   const refresh = () => {
     clearTimeout(pending);
     pending = setTimeout(() => loadWorld(false).catch(() => {}), 50); // one redraw per burst
