@@ -1,4 +1,7 @@
-# The service with PostgreSQL:  docker compose -f docker/compose.yaml up --build
+# The service with PostgreSQL. Inside the container it binds 0.0.0.0, so it runs in token
+# mode and needs a token before its first start:
+#   docker compose -f docker/compose.yaml run --build --rm rworld rworld token create --role admin --name me
+#   docker compose -f docker/compose.yaml up --build
 services:
   db:
     image: postgres:16
