@@ -196,6 +196,19 @@ def principal_of(request: Request) -> Principal:
     raise AuthenticationError("this request needs an API token: send `Authorization: Bearer`")
 
 
+def requester(request: Request, claimed: str | None) -> str | None:
+    """Who a calibration record names: in token mode the token, whatever the body
+    claims (kept beside it), so the history cannot be signed with another name."""
+    principal = principal_of(request)
+    if principal.token_id is None:
+        return claimed
+    return (
+        principal.name
+        if not claimed or claimed == principal.name
+        else f"{principal.name} ({claimed})"
+    )
+
+
 def allow(role: Role) -> list[Any]:
     """Route dependencies: the caller needs at least ``role``, else 403."""
 

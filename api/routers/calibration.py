@@ -4,9 +4,9 @@ from __future__ import annotations
 
 from typing import Annotated, Any
 
-from fastapi import APIRouter, Query, Response, status
+from fastapi import APIRouter, Query, Request, Response, status
 
-from api.auth import Role, allow
+from api.auth import Role, allow, requester
 from api.deps import CacheDep, IfMatch, SessionDep
 from api.routers.nodes import ERRORS
 from api.schemas.calibration import (
@@ -140,6 +140,7 @@ def calibrate(
     body: CalibrateRequest,
     session: SessionDep,
     cache: CacheDep,
+    request: Request,
     if_match: IfMatch = None,
 ) -> dict[str, Any]:
     return service.calibrate(
@@ -152,7 +153,7 @@ def calibrate(
         body.method,
         body.apply,
         body.accept_flagged,
-        body.requested_by,
+        requester(request, body.requested_by),
         Precondition(if_match),
     )
 
@@ -179,10 +180,17 @@ def revert(
     body: RevertRequest,
     session: SessionDep,
     cache: CacheDep,
+    request: Request,
     if_match: IfMatch = None,
 ) -> dict[str, Any]:
     return service.revert(
-        session, cache, world, name, body.to, body.requested_by, Precondition(if_match)
+        session,
+        cache,
+        world,
+        name,
+        body.to,
+        requester(request, body.requested_by),
+        Precondition(if_match),
     )
 
 
@@ -225,6 +233,7 @@ def locate(
     body: LocateRequest,
     session: SessionDep,
     cache: CacheDep,
+    request: Request,
     if_match: IfMatch = None,
 ) -> dict[str, Any]:
     problem = body.model_dump(exclude_none=True, exclude={"resting_on", "apply", "requested_by"})
@@ -236,6 +245,6 @@ def locate(
         problem,
         body.resting_on,
         body.apply,
-        body.requested_by,
+        requester(request, body.requested_by),
         Precondition(if_match),
     )

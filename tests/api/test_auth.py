@@ -487,3 +487,13 @@ def test_openapi_declares_the_bearer_scheme_and_the_problems(secured):
     assert {"401", "403"} <= set(move["responses"])
     assert move["x-rworld-role"] == "operator" and "**operator** role" in move["description"]
     assert "security" not in document["paths"]["/api/v1/health"]["get"]
+
+
+def test_the_calibration_history_names_the_token_that_asked(secured):
+    app, _admin, secrets = secured
+    engineer = TestClient(app, headers=bearer(secrets["engineer"]))
+    body = {"features": list(FACES), "apply": True, "requested_by": "alice"}
+    assert engineer.post(f"{W}/nodes/block/calibrate", json=body).status_code == 200
+    engineer.post(f"{W}/nodes/block/revert", json={"to": "nominal"})
+    newest_first = engineer.get(f"{W}/nodes/block/calibrations").json()
+    assert [r["requested_by"] for r in newest_first[:2]] == ["engineer", "engineer (alice)"]
