@@ -22,6 +22,8 @@ from fastapi.testclient import TestClient
 from sqlalchemy import event
 
 from api.main import create_app
+from api.persistence import db
+from api.services import tokens
 from api.services.nodes import lookup_pose
 from api.settings import Settings
 from bench.harness import Result
@@ -46,9 +48,13 @@ def batch_body(spec, root: str | None = None) -> dict:
     }
 
 
-def wrk_rate(url: str, seconds: int = 5) -> float:
+def wrk_rate(url: str, seconds: int = 5, token: str | None = None) -> float:
+    auth = ["-H", f"Authorization: Bearer {token}"] if token else []
     out = subprocess.run(
-        ["wrk", "-t1", "-c8", f"-d{seconds}s", url], capture_output=True, text=True, check=True
+        ["wrk", "-t1", "-c8", f"-d{seconds}s", *auth, url],
+        capture_output=True,
+        text=True,
+        check=True,
     ).stdout
     match = re.search(r"Requests/sec:\s+([\d.]+)", out)
     if not match or "Non-2xx" in out:
@@ -83,6 +89,23 @@ def trivial_server():
     finally:
         process.terminate()
         process.wait()
+
+
+def token_mode_throughput(db_url: str, pose_url: str, open_base: str, open_rate: float) -> Result:
+    """The same lookups from a second service on the same file, in token mode."""
+    with db.make_sessionmaker(db.make_engine(db_url))() as session:
+        secret = tokens.create_token(session, "bench", "reader")["token"]
+    with running_server(db_url, env={"RWORLD_AUTH": "tokens"}) as base:
+        url = pose_url.replace(open_base, base)
+        rate = float(np.median([wrk_rate(url, seconds=3, token=secret) for _ in range(3)]))
+    return Result(
+        "GET poses throughput with a Bearer token (token mode)",
+        rate,
+        "req/s",
+        "same lookups, open mode",
+        open_rate,
+        target=">= 0.9",
+    )
 
 
 def run() -> list[Result]:
@@ -123,6 +146,7 @@ def run() -> list[Result]:
                         target=">= 0.6",
                     )
                 )
+                results.append(token_mode_throughput(db_url, pose_url, base, pose))
             else:
                 results.append(Result("GET poses throughput (wrk missing: skipped)", 0, "req/s"))
 
