@@ -83,7 +83,7 @@ def cmd_serve(args: argparse.Namespace) -> int:
         migrate_on_start=False,
     )
     db.upgrade(settings.database_url)  # before counting tokens; create_app need not again
-    with db.make_sessionmaker(db.make_engine(settings.database_url))() as session:
+    with db.one_session(settings.database_url) as session:
         live = tokens.count_active(session)
     refusal = serve_refusal(args.host, auth, live, settings.database_url)
     if refusal:
@@ -111,7 +111,7 @@ def cmd_token(args: argparse.Namespace) -> int:
 
     url = _database_url(args.db)
     db.upgrade(url)
-    with db.make_sessionmaker(db.make_engine(url))() as session:
+    with db.one_session(url) as session:
         if args.action == "create":
             created = tokens.create_token(session, args.name, args.role)
             if args.json:

@@ -7,6 +7,8 @@ The schema is Alembic's: :func:`upgrade` brings a database to the head revision.
 
 from __future__ import annotations
 
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
@@ -62,6 +64,18 @@ def make_engine(url: str, busy_timeout_ms: int = 10_000) -> Engine:
 
 def make_sessionmaker(engine: Engine) -> sessionmaker[Session]:
     return sessionmaker(engine, expire_on_commit=False)
+
+
+@contextmanager
+def one_session(url: str) -> Iterator[Session]:
+    """A session on ``url`` for a one-off job (a command, a test's setup); its engine
+    is disposed afterwards, so no connection outlives it."""
+    engine = make_engine(url)
+    try:
+        with make_sessionmaker(engine)() as session:
+            yield session
+    finally:
+        engine.dispose()
 
 
 def alembic_config(url: str) -> Config:

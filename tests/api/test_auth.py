@@ -462,15 +462,16 @@ def test_cors_is_closed_unless_configured(db_url):
         "Access-Control-Request-Method": "PUT",
         "Access-Control-Request-Headers": "authorization",
     }
-    closed = TestClient(create_app(Settings(database_url=db_url, auth="tokens")))
-    response = closed.options(f"{W}/nodes/puck/pose", headers=preflight)
-    assert "access-control-allow-origin" not in response.headers
+    with TestClient(create_app(Settings(database_url=db_url, auth="tokens"))) as closed:
+        response = closed.options(f"{W}/nodes/puck/pose", headers=preflight)
+        assert "access-control-allow-origin" not in response.headers
     app = create_app(
         Settings(database_url=db_url, auth="tokens", cors_origins=("http://cell-pc.local",))
     )
-    response = TestClient(app).options(f"{W}/nodes/puck/pose", headers=preflight)
-    assert response.status_code == 200
-    assert response.headers["access-control-allow-origin"] == "http://cell-pc.local"
+    with TestClient(app) as client:
+        response = client.options(f"{W}/nodes/puck/pose", headers=preflight)
+        assert response.status_code == 200
+        assert response.headers["access-control-allow-origin"] == "http://cell-pc.local"
 
 
 def test_open_mode_needs_no_token_and_acts_as_admin(client):

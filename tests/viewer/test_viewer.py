@@ -99,7 +99,7 @@ def test_viewer_in_token_mode_takes_a_reader_token_from_the_fragment(browser, db
     from api.services import tokens
 
     db.upgrade(db_url)
-    with db.make_sessionmaker(db.make_engine(db_url))() as session:
+    with db.one_session(db_url) as session:
         reader = tokens.create_token(session, "wall-screen", "reader")["token"]
         operator = tokens.create_token(session, "robot-pc", "operator")["token"]
     with running_server(db_url, demo=True, env={"RWORLD_AUTH": "tokens"}) as base:
