@@ -18,7 +18,7 @@ from collections.abc import Iterable
 from dataclasses import dataclass
 from enum import IntEnum
 from typing import Annotated, Any
-from urllib.parse import parse_qsl
+from urllib.parse import parse_qsl, urlencode
 
 from fastapi import Depends, FastAPI, Request
 from fastapi.routing import APIRoute
@@ -107,8 +107,11 @@ def bearer_secret(scope: Scope) -> str | None:
             scheme, _, secret = value.decode("latin-1").partition(" ")
             return secret.strip() if scheme.lower() == "bearer" else ""
     if scope.get("method") == "GET" and b"access_token=" in scope.get("query_string", b""):
-        query = dict(parse_qsl(scope["query_string"].decode("latin-1")))
-        return query.get("access_token")
+        pairs = parse_qsl(scope["query_string"].decode("latin-1"), keep_blank_values=True)
+        # Taken out of the query string, so neither the routes nor the access log see it.
+        kept = [(key, value) for key, value in pairs if key != "access_token"]
+        scope["query_string"] = urlencode(kept).encode("latin-1")
+        return dict(pairs).get("access_token")
     return None
 
 
