@@ -74,6 +74,7 @@ class TokenCache:
         self.ttl = ttl
         self.miss_interval = miss_interval
         self._by_digest: dict[str, Principal] = {}
+        self._live_ids: frozenset[int] = frozenset()
         self._loaded_at = float("-inf")
 
     def reload(self) -> None:
@@ -83,6 +84,7 @@ class TokenCache:
             digest: Principal(token_id, name, Role[role])
             for digest, (token_id, name, role) in live.items()
         }
+        self._live_ids = frozenset(token_id for token_id, _name, _role in live.values())
         self._loaded_at = time.monotonic()
 
     def _age(self) -> float:
@@ -97,6 +99,21 @@ class TokenCache:
             await run_in_threadpool(self.reload)
             found = self._by_digest.get(digest)
         return found
+
+    async def is_live(self, token_id: int) -> bool:
+        """Whether the token is still live (for long requests such as event streams)."""
+        if self._age() > self.ttl:
+            await run_in_threadpool(self.reload)
+        return token_id in self._live_ids
+
+
+async def still_authorised(request: Request) -> bool:
+    """False once the token behind a long-running request has been revoked."""
+    principal: Principal | None = request.scope.get("state", {}).get("principal")
+    cache: TokenCache | None = getattr(request.app.state, "token_cache", None)
+    if principal is None or principal.token_id is None or cache is None:
+        return True
+    return await cache.is_live(principal.token_id)
 
 
 def bearer_secret(scope: Scope) -> str | None:

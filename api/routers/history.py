@@ -12,7 +12,7 @@ from fastapi import APIRouter, Header, Query, Request
 from fastapi.responses import StreamingResponse
 from starlette.concurrency import run_in_threadpool
 
-from api.auth import Role, allow
+from api.auth import Role, allow, still_authorised
 from api.deps import SessionDep
 from api.routers.nodes import ERRORS
 from api.schemas.common import Problem
@@ -111,8 +111,8 @@ async def _stream(
         elif time.monotonic() - quiet_since > KEEPALIVE_SECONDS:
             yield b": keepalive\n\n"
             quiet_since = time.monotonic()
-        if await request.is_disconnected():
-            return
+        if await request.is_disconnected() or not await still_authorised(request):
+            return  # a revoked token's stream ends within the token cache's TTL
         await asyncio.sleep(0 if batch else POLL_SECONDS)
         remaining = 500 if limit is None else min(500, limit - sent)
         try:

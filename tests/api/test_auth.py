@@ -4,6 +4,8 @@ each role gets 401, 403 or 2xx as its role demands; a refused call changes nothi
 from __future__ import annotations
 
 import itertools
+import threading
+import time
 from collections.abc import Callable, Iterator
 from typing import Any
 
@@ -508,3 +510,27 @@ def test_the_calibration_history_names_the_token_that_asked(secured):
     engineer.post(f"{W}/nodes/block/revert", json={"to": "nominal"})
     newest_first = engineer.get(f"{W}/nodes/block/calibrations").json()
     assert [r["requested_by"] for r in newest_first[:2]] == ["engineer", "engineer (alice)"]
+
+
+def test_an_event_stream_ends_once_its_token_is_revoked(db_url):
+    app = create_app(Settings(database_url=db_url, auth="tokens", token_cache_seconds=0.0))
+    with app.state.sessionmaker() as session:
+        admin = tokens.create_token(session, "admin", "admin")["token"]
+        reader = tokens.create_token(session, "wall", "reader")
+    with TestClient(app, headers=bearer(admin)) as client:
+        client.post("/api/v1/worlds", json={"name": "cell"})
+        received: list[bytes] = []
+
+        def listen() -> None:
+            with client.stream("GET", f"{W}/events", headers=bearer(reader["token"])) as response:
+                received.append(response.read())
+
+        listener = threading.Thread(target=listen, daemon=True)
+        listener.start()
+        time.sleep(0.5)
+        assert listener.is_alive()  # streaming, no limit: it would go on
+        with app.state.sessionmaker() as session:
+            tokens.revoke_token(session, reader["id"])
+        listener.join(timeout=20)
+        assert not listener.is_alive(), "the stream went on after its token was revoked"
+        assert received and received[0].startswith(b"retry:")
