@@ -36,6 +36,20 @@ IfMatch = Annotated[
     str | None,
     Header(description="The node's ETag (its version) from a GET; a stale one is a 412."),
 ]
+FeatureIfMatch = Annotated[
+    str | None,
+    Header(
+        description="The feature's ETag from a GET (it changes with every measurement); "
+        "a stale one is a 412."
+    ),
+]
+WorldIfMatch = Annotated[
+    str | None,
+    Header(description="The world's ETag (its revision) from a GET; a stale one is a 412."),
+]
+
+REVISION_HEADER = "World-Revision"
+"""The header of a write answered without a body (204): the world revision it made."""
 
 
 async def in_worker(request: Request, service: Callable[..., T], *args: Any) -> T:

@@ -6,7 +6,7 @@ from typing import Annotated, Any
 
 from fastapi import APIRouter, Query, Response, status
 
-from api.deps import CacheDep, IfMatch, SessionDep
+from api.deps import REVISION_HEADER, CacheDep, FeatureIfMatch, IfMatch, SessionDep
 from api.routers.nodes import ERRORS
 from api.schemas.calibration import (
     CalibrateRequest,
@@ -17,7 +17,7 @@ from api.schemas.calibration import (
     RevertRequest,
 )
 from api.services import calibration as service
-from api.services.nodes import Precondition
+from api.services.nodes import Precondition, etag
 from rworld.geometry.transforms import stack_points
 
 router = APIRouter(prefix="/worlds/{world}", tags=["calibration"])
@@ -41,6 +41,7 @@ def create_feature(
         session, cache, world, name, body.name, body.kind, body.nominal, body.tolerance
     )
     response.headers["Location"] = f"/api/v1/worlds/{world}/features/{body.name}"
+    response.headers["ETag"] = etag(out["etag"])
     return out
 
 
@@ -54,20 +55,36 @@ def features(world: str, session: SessionDep, cache: CacheDep) -> list[Any]:
     return service.list_features(session, cache, world, None)
 
 
-@router.get("/features/{feature}", responses=ERRORS, summary="A feature and its latest measurement")
-def get_feature(world: str, feature: str, session: SessionDep, cache: CacheDep) -> dict[str, Any]:
-    return service.get_feature(session, cache, world, feature)
+@router.get(
+    "/features/{feature}",
+    responses=ERRORS,
+    summary="A feature and its latest measurement; its ETag changes with every measurement",
+)
+def get_feature(
+    world: str, feature: str, session: SessionDep, cache: CacheDep, response: Response
+) -> dict[str, Any]:
+    out = service.get_feature(session, cache, world, feature)
+    response.headers["ETag"] = etag(out["etag"])
+    return out
 
 
 @router.delete(
     "/features/{feature}",
     status_code=status.HTTP_204_NO_CONTENT,
     responses=ERRORS,
-    summary="Delete a feature and its measurements",
+    summary="Delete a feature and its measurements (If-Match: its ETag; stale once measured)",
 )
-def delete_feature(world: str, feature: str, session: SessionDep, cache: CacheDep) -> Response:
-    service.delete_feature(session, cache, world, feature)
-    return Response(status_code=status.HTTP_204_NO_CONTENT)
+def delete_feature(
+    world: str,
+    feature: str,
+    session: SessionDep,
+    cache: CacheDep,
+    if_match: FeatureIfMatch = None,
+) -> Response:
+    revision = service.delete_feature(session, cache, world, feature, if_match)
+    return Response(
+        status_code=status.HTTP_204_NO_CONTENT, headers={REVISION_HEADER: str(revision)}
+    )
 
 
 @router.post(
@@ -77,9 +94,14 @@ def delete_feature(world: str, feature: str, session: SessionDep, cache: CacheDe
     summary="Measure a feature: probe points in the world frame, fitted and kept",
 )
 def add_measurement(
-    world: str, feature: str, body: MeasurementCreate, session: SessionDep, cache: CacheDep
+    world: str,
+    feature: str,
+    body: MeasurementCreate,
+    session: SessionDep,
+    cache: CacheDep,
+    response: Response,
 ) -> dict[str, Any]:
-    return service.add_measurement(
+    out = service.add_measurement(
         session,
         cache,
         world,
@@ -90,6 +112,8 @@ def add_measurement(
         body.outside_point,
         body.last_point_is_outside,
     )
+    response.headers["ETag"] = etag(out["etag"])
+    return out
 
 
 @router.get(
@@ -117,9 +141,10 @@ def calibrate(
     body: CalibrateRequest,
     session: SessionDep,
     cache: CacheDep,
+    response: Response,
     if_match: IfMatch = None,
 ) -> dict[str, Any]:
-    return service.calibrate(
+    out = service.calibrate(
         session,
         cache,
         world,
@@ -132,6 +157,8 @@ def calibrate(
         body.requested_by,
         Precondition(if_match),
     )
+    response.headers["ETag"] = etag(out["version"])
+    return out
 
 
 @router.get("/nodes/{name}/calibrations", responses=ERRORS, summary="A node's calibration history")
@@ -150,11 +177,14 @@ def revert(
     body: RevertRequest,
     session: SessionDep,
     cache: CacheDep,
+    response: Response,
     if_match: IfMatch = None,
 ) -> dict[str, Any]:
-    return service.revert(
+    out = service.revert(
         session, cache, world, name, body.to, body.requested_by, Precondition(if_match)
     )
+    response.headers["ETag"] = etag(out["version"])
+    return out
 
 
 @router.post(
@@ -168,9 +198,10 @@ def condition(
     body: ConditionRequest,
     session: SessionDep,
     cache: CacheDep,
+    response: Response,
     if_match: IfMatch = None,
 ) -> dict[str, Any]:
-    return service.condition(
+    out = service.condition(
         session,
         cache,
         world,
@@ -181,6 +212,8 @@ def condition(
         body.source,
         Precondition(if_match),
     )
+    response.headers["ETag"] = etag(out["version"])
+    return out
 
 
 @router.post(
@@ -194,10 +227,11 @@ def locate(
     body: LocateRequest,
     session: SessionDep,
     cache: CacheDep,
+    response: Response,
     if_match: IfMatch = None,
 ) -> dict[str, Any]:
     problem = body.model_dump(exclude_none=True, exclude={"resting_on", "apply", "requested_by"})
-    return service.locate(
+    out = service.locate(
         session,
         cache,
         world,
@@ -208,3 +242,5 @@ def locate(
         body.requested_by,
         Precondition(if_match),
     )
+    response.headers["ETag"] = etag(out["version"])
+    return out

@@ -6,7 +6,7 @@ from typing import Annotated, Any
 
 from fastapi import APIRouter, Query, Request, Response, status
 
-from api.deps import CacheDep, SessionDep, in_worker
+from api.deps import CacheDep, IfMatch, SessionDep, in_worker
 from api.routers.nodes import ERRORS
 from api.schemas.devices import (
     DeviceOut,
@@ -22,6 +22,7 @@ from api.schemas.devices import (
 )
 from api.schemas.nodes import NodeOut
 from api.services import devices as service
+from api.services.nodes import Precondition, etag
 
 router = APIRouter(prefix="/worlds/{world}", tags=["devices"])
 
@@ -44,18 +45,32 @@ def get_device(world: str, name: str, session: SessionDep, cache: CacheDep) -> d
     responses=ERRORS,
     summary="A device's joint values",
 )
-async def get_joints(world: str, name: str, request: Request) -> dict[str, Any]:
-    return await in_worker(request, service.get_joints, world, name)
+async def get_joints(world: str, name: str, request: Request, response: Response) -> dict[str, Any]:
+    out = await in_worker(request, service.get_joints, world, name)
+    response.headers["ETag"] = etag(out["version"])
+    return out
 
 
 @router.put(
     "/devices/{name}/joints",
     response_model=JointValuesOut,
     responses=ERRORS,
-    summary="Set the joint values; links, TCPs and all affixed to them follow",
+    summary="Set the joint values; links, TCPs and all affixed to them follow (If-Match: "
+    "the device's ETag)",
 )
-async def set_joints(world: str, name: str, body: JointValues, request: Request) -> dict[str, Any]:
-    return await in_worker(request, service.set_joints, world, name, body.values)
+async def set_joints(
+    world: str,
+    name: str,
+    body: JointValues,
+    request: Request,
+    response: Response,
+    if_match: IfMatch = None,
+) -> dict[str, Any]:
+    out = await in_worker(
+        request, service.set_joints, world, name, body.values, Precondition(if_match)
+    )
+    response.headers["ETag"] = etag(out["version"])
+    return out
 
 
 @router.get(

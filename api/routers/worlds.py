@@ -6,10 +6,11 @@ from typing import Any
 
 from fastapi import APIRouter, Response, status
 
-from api.deps import CacheDep, SessionDep
+from api.deps import CacheDep, SessionDep, WorldIfMatch
 from api.schemas.common import Problem
 from api.schemas.worlds import WorldCreate, WorldList, WorldOut
 from api.services import worlds as service
+from api.services.nodes import etag
 
 router = APIRouter(prefix="/worlds", tags=["worlds"])
 
@@ -37,16 +38,23 @@ def list_worlds(session: SessionDep) -> dict:
 
 
 @router.get("/{world}", response_model=WorldOut, responses=NOT_FOUND, summary="Get a world")
-def get_world(world: str, session: SessionDep) -> dict:
-    return service.get_world(session, world)
+def get_world(world: str, session: SessionDep, response: Response) -> dict:
+    out = service.get_world(session, world)
+    response.headers["ETag"] = etag(out["revision"])
+    return out
 
 
 @router.delete(
     "/{world}",
     status_code=status.HTTP_204_NO_CONTENT,
-    responses=NOT_FOUND,
-    summary="Delete a world and everything in it",
+    responses={
+        **NOT_FOUND,
+        412: {"model": Problem, "description": "If-Match names a stale revision"},
+    },
+    summary="Delete a world and everything in it (If-Match: its ETag, the revision)",
 )
-def delete_world(world: str, session: SessionDep, cache: CacheDep) -> Response:
-    service.delete_world(session, cache, world)
+def delete_world(
+    world: str, session: SessionDep, cache: CacheDep, if_match: WorldIfMatch = None
+) -> Response:
+    service.delete_world(session, cache, world, if_match)
     return Response(status_code=status.HTTP_204_NO_CONTENT)

@@ -17,9 +17,10 @@ class JointValues(Strict):
 
 class JointValuesOut(BaseModel):
     device: str
+    version: int = Field(description="The device node's version; also the ETag.")
     joints: list[str]
     values: list[float]
-    revision: int
+    revision: int = Field(description="The world revision read, or the one this write made.")
 
 
 class DevicePart(BaseModel):

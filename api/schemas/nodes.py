@@ -129,6 +129,11 @@ class NodeOut(BaseModel):
     children: list[str]
     version: int = Field(description="Changes to this node; also its ETag.")
     properties: dict[str, Any]
+    revision: int | None = Field(
+        default=None,
+        description="The world revision this answer reflects: the one a write made, or "
+        "the one a read saw.",
+    )
 
 
 class NodeBatchOut(BaseModel):

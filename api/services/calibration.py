@@ -12,7 +12,7 @@ from api.persistence import repository as repo
 from api.persistence.calibration_repository import FeatureRecord, MeasurementRecord
 from api.persistence.mappers import flat_pose, pose_from_flat
 from api.schemas.common import pose_out
-from api.services.nodes import NO_PRECONDITION, Precondition, node_out
+from api.services.nodes import NO_PRECONDITION, Precondition, check_if_match, node_out
 from api.services.store import TreeCache, WorldView, reading, writing
 from api.services.worlds import as_utc
 from rworld.calibration.conditions import condition_frame
@@ -27,9 +27,16 @@ from rworld.model.tree import WorldTree
 REGISTRABLE = {"plane", "line", "point"}
 
 
+def feature_tag(feature: FeatureRecord, latest: MeasurementRecord | None) -> str:
+    """A feature's entity tag (its ``ETag``): the feature row and its latest measurement,
+    so it changes when the feature is measured again or deleted and re-created."""
+    return f"{feature.id}.{0 if latest is None else latest.id}"
+
+
 def feature_out(feature: FeatureRecord, latest: MeasurementRecord | None = None) -> dict[str, Any]:
     return {
         "name": feature.name,
+        "etag": feature_tag(feature, latest),
         "node": feature.node,
         "kind": feature.kind,
         "nominal": feature.nominal,
@@ -79,7 +86,7 @@ def create_feature(
         feature = crepo.create_feature(
             session, view.world_id, name, node, kind, geometry, tolerance
         )
-    return feature_out(feature)
+        return {**feature_out(feature), "revision": view.revision}
 
 
 def list_features(
@@ -98,10 +105,19 @@ def get_feature(session: Session, cache: TreeCache, world: str, name: str) -> di
         return feature_out(feature, _latest(session, feature))
 
 
-def delete_feature(session: Session, cache: TreeCache, world: str, name: str) -> None:
+def delete_feature(
+    session: Session, cache: TreeCache, world: str, name: str, if_match: str | None = None
+) -> int:
+    """Delete a feature and its measurements; the world revision of the delete.
+
+    ``if_match`` is checked against the feature's tag (:func:`feature_tag`): a
+    measurement added since the client looked makes it stale (412).
+    """
     with writing(session, cache, world) as view:
         feature = crepo.find_feature(session, view.world_id, name)
+        check_if_match(if_match, feature_tag(feature, _latest(session, feature)), repr(name))
         crepo.delete_feature(session, feature.id)
+        return view.revision
 
 
 def _latest(session: Session, feature: FeatureRecord) -> MeasurementRecord | None:
@@ -159,7 +175,12 @@ def add_measurement(
         measurement_id = crepo.add_measurement(session, feature.id, values)
         stored = crepo.measurement(session, feature.id, measurement_id)
         rederived = rederive(session, view, {feature.name}) if fit is not None else []
-    return {**measurement_out(feature, stored), "rederived": rederived}
+        return {
+            **measurement_out(feature, stored),
+            "rederived": rederived,
+            "revision": view.revision,
+            "etag": feature_tag(feature, stored),
+        }
 
 
 def list_measurements(
@@ -283,11 +304,14 @@ def calibrate(
             "measurements": used,
             "applied": apply,
             "calibration": record_id,
+            "revision": view.revision,
+            "version": target.version,
         }
         if apply:
             owned = {f.name for f in crepo.node_features(session, view.world_id, node)}
             out["rederived"] = rederive(session, view, owned)
-            out["node"] = node_out(tree, tree.node(node))
+            out["node"] = node_out(tree, tree.node(node), view.revision)
+            out["version"] = tree.node(node).version
     return out
 
 
@@ -386,8 +410,12 @@ def revert(
         view.note("reverted", calibration=record_id, to=to)
         (changed,) = view.tree.edit(node, pose=pose)
         repo.update_nodes(session, view.world_id, [changed])
-        out = {"node": node_out(view.tree, view.tree.node(node)), "calibration": record_id}
-    return out
+        return {
+            "node": node_out(view.tree, view.tree.node(node), view.revision),
+            "calibration": record_id,
+            "revision": view.revision,
+            "version": view.tree.node(node).version,
+        }
 
 
 # ----------------------------------------------------------------- conditions
@@ -465,6 +493,8 @@ def condition(
             "relative_pose": pose_out(T_parent_new),
             "applied": apply,
             "remembered": apply and source == "measured",
+            "revision": view.revision,
+            "version": tree.node(frame).version,
         }
 
 
@@ -609,6 +639,8 @@ def locate(
             "stages": body["stages"],
             "applied": apply,
             "calibration": record_id,
+            "revision": view.revision,
+            "version": tree.node(node).version,
         }
 
 

@@ -9,7 +9,7 @@ import numpy as np
 from sqlalchemy.orm import Session
 
 from api.persistence import repository as repo
-from api.services.nodes import build_node, create_node
+from api.services.nodes import NO_PRECONDITION, Precondition, build_node, create_node
 from api.services.store import TreeCache, reading, writing
 from rworld.errors import InputError
 from rworld.model import devices, kinematics, sensing, urdf
@@ -50,9 +50,11 @@ def get_device(session: Session, cache: TreeCache, world: str, name: str) -> dic
 
 
 def _joints_out(tree: WorldTree, name: str, revision: int) -> dict[str, Any]:
-    chain = devices.device_chain(tree.node(name))
+    node = tree.node(name)
+    chain = devices.device_chain(node)
     return {
         "device": name,
+        "version": node.version,
         "joints": [j.name for j in chain.joints],
         "values": list(devices.joint_values(tree, name)),
         "revision": revision,
@@ -65,14 +67,24 @@ def get_joints(session: Session, cache: TreeCache, world: str, name: str) -> dic
 
 
 def set_joints(
-    session: Session, cache: TreeCache, world: str, name: str, values: list[float]
+    session: Session,
+    cache: TreeCache,
+    world: str,
+    name: str,
+    values: list[float],
+    expect: Precondition = NO_PRECONDITION,
 ) -> dict[str, Any]:
-    """Move the joints: the device row and its link rows are written, nothing else."""
+    """Move the joints: the device row and its link rows are written, nothing else.
+
+    ``expect`` is checked against the device node's version (its ETag), which every
+    joint move increments.
+    """
     with writing(session, cache, world) as view:
+        expect.check(view.tree.node(name))
         view.note("joints", device=name)
         changed = devices.set_joint_values(view.tree, name, values)
         repo.update_nodes(session, view.world_id, changed)
-    return _joints_out(view.tree, name, view.revision)
+        return _joints_out(view.tree, name, view.revision)
 
 
 def _base_rotation(tree: WorldTree, name: str) -> np.ndarray:

@@ -33,7 +33,12 @@ from rworld.model.tree import Node, WorldTree, new_node, relative_pose_covarianc
 POSE_PARAMETERS = ("rot_x", "rot_y", "rot_z", "t_x", "t_y", "t_z")
 
 
-def node_out(tree: WorldTree, node: Node) -> dict[str, Any]:
+def node_out(tree: WorldTree, node: Node, revision: int | None = None) -> dict[str, Any]:
+    """A node as answered; ``revision`` is the world revision it is read at or written in.
+
+    Call it inside the read or write bracket: outside, another writer may be changing
+    the cached tree (a later pose, a later version, a half-built children list).
+    """
     return {
         "name": node.name,
         "kind": node.kind.value,
@@ -46,6 +51,7 @@ def node_out(tree: WorldTree, node: Node) -> dict[str, Any]:
         "children": tree.children(node.name),
         "version": node.version,
         "properties": {k: v for k, v in node.properties.to_dict().items() if v is not None},
+        "revision": revision,
     }
 
 
@@ -64,16 +70,32 @@ class Precondition:
                 "GET it again and retry with its current version",
                 current_version=node.version,
             )
-        if self.if_match is None or self.if_match.strip() == "*":
-            return
-        wanted = {t.strip().removeprefix("W/").strip('"') for t in self.if_match.split(",")}
-        if str(node.version) not in wanted:
-            raise StaleVersionError(
-                f"{node.name!r} is at version {node.version}, not {self.if_match}; "
-                "GET it again and retry with its current ETag",
-                precondition=True,
-                current_version=node.version,
-            )
+        check_if_match(self.if_match, str(node.version), repr(node.name), node.version)
+
+
+def etag(tag: str | int) -> str:
+    """The ``ETag`` header's value of a version or tag."""
+    return f'"{tag}"'
+
+
+def check_if_match(if_match: str | None, current: str, what: str, version: object = None) -> None:
+    """Refuse (412) unless ``If-Match`` is absent, ``*`` or lists the ``current`` tag.
+
+    Raises
+    ------
+    StaleVersionError
+        With ``precondition`` set (a 412), naming the current tag.
+    """
+    if if_match is None or if_match.strip() == "*":
+        return
+    wanted = {t.strip().removeprefix("W/").strip('"') for t in if_match.split(",")}
+    if current not in wanted:
+        raise StaleVersionError(
+            f"{what} is at version {current}, not {if_match}; "
+            "GET it again and retry with its current ETag",
+            precondition=True,
+            current_version=version if version is not None else current,
+        )
 
 
 NO_PRECONDITION = Precondition()
@@ -113,7 +135,7 @@ def create_node(session: Session, cache: TreeCache, world: str, node: Node) -> d
     with writing(session, cache, world) as view:
         added = view.tree.add_many(with_parts([node]))
         repo.insert_nodes(session, view.world_id, added)
-    return node_out(view.tree, added[0])
+        return node_out(view.tree, added[0], view.revision)
 
 
 def create_nodes(
@@ -124,12 +146,15 @@ def create_nodes(
     with writing(session, cache, world) as view:
         added = view.tree.add_many(with_parts(nodes))
         repo.insert_nodes(session, view.world_id, added)
-    return {"nodes": [node_out(view.tree, n) for n in nodes], "revision": view.revision}
+        return {
+            "nodes": [node_out(view.tree, n, view.revision) for n in nodes],
+            "revision": view.revision,
+        }
 
 
 def get_node(session: Session, cache: TreeCache, world: str, name: str) -> dict[str, Any]:
     with reading(session, cache, world) as view:
-        return node_out(view.tree, view.tree.node(name))
+        return node_out(view.tree, view.tree.node(name), view.revision)
 
 
 def list_nodes(
@@ -139,7 +164,9 @@ def list_nodes(
         tree = view.tree
         names = [n.name for n in tree] if parent is None else tree.children(parent)
         nodes = [tree.node(n) for n in names]
-        return [node_out(tree, n) for n in nodes if kind is None or n.kind.value == kind]
+        return [
+            node_out(tree, n, view.revision) for n in nodes if kind is None or n.kind.value == kind
+        ]
 
 
 def patch_node(
@@ -166,7 +193,7 @@ def patch_node(
         view.note("edited")
         (final,) = tree.edit(name, merged, nominal_pose, pose)
         repo.update_nodes(session, view.world_id, [final])
-    return node_out(view.tree, final)
+        return node_out(view.tree, final, view.revision)
 
 
 def delete_node(
@@ -199,12 +226,11 @@ def move_node(
         view.note("moved", node=name, relative_to=relative_to)
         changed = view.tree.move(name, target, relative_to)
         repo.update_nodes(session, view.world_id, changed)
-        revision = view.revision
-    return {
-        "node": node_out(view.tree, view.tree.node(name)),
-        "moved": changed[0].name,
-        "revision": revision,
-    }
+        return {
+            "node": node_out(view.tree, view.tree.node(name), view.revision),
+            "moved": changed[0].name,
+            "revision": view.revision,
+        }
 
 
 def attach_node(
@@ -222,7 +248,7 @@ def attach_node(
         view.note("attached", parent=parent, affixment=affixment, keep=keep)
         changed = view.tree.attach(name, parent, affixment, keep)
         repo.update_nodes(session, view.world_id, changed)
-    return node_out(view.tree, view.tree.node(name))
+        return node_out(view.tree, view.tree.node(name), view.revision)
 
 
 def detach_node(
@@ -237,7 +263,7 @@ def detach_node(
         view.note("detached")
         changed = view.tree.detach(name)
         repo.update_nodes(session, view.world_id, changed)
-    return node_out(view.tree, view.tree.node(name))
+        return node_out(view.tree, view.tree.node(name), view.revision)
 
 
 def _lookup(tree: WorldTree, name: str, relative_to: str) -> dict[str, Any]:

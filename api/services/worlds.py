@@ -8,6 +8,7 @@ from typing import Any
 from sqlalchemy.orm import Session
 
 from api.persistence import repository as repo
+from api.services.nodes import check_if_match
 from api.services.store import TreeCache
 
 
@@ -47,13 +48,21 @@ def get_world(session: Session, name: str) -> dict[str, Any]:
     return out
 
 
-def delete_world(session: Session, cache: TreeCache, name: str) -> None:
-    world = repo.find_world(session, name)
+def delete_world(
+    session: Session, cache: TreeCache, name: str, if_match: str | None = None
+) -> None:
+    """Delete a world; ``if_match`` is checked against its revision (its ETag).
+
+    The world is claimed first, as every write does: a write in flight finishes
+    before the delete, and a stale ``if_match`` is refused against the revision
+    that write made.
+    """
     try:
+        world = repo.claim_world(session, name)
+        check_if_match(if_match, str(world.revision - 1), f"world {name!r}")
         repo.delete_world(session, world.id)
         session.commit()
     except BaseException:
         session.rollback()
         raise
-    finally:
-        cache.evict(world.id)
+    cache.evict(world.id)
