@@ -437,3 +437,70 @@ def test_a_stale_if_match_is_412_for_calibrate_and_revert(client, cell):
         "stale_version",
     )
     assert snapshot(client, cell) == before
+
+
+def test_feature_delete_honours_if_match_and_a_measurement_makes_it_stale(client, cell):
+    created = client.post(
+        f"{cell}/nodes/block/features",
+        json={"name": "pin", "kind": "point", "nominal": {"center": [0.1, 0.1, 0.2]}},
+    )
+    etag = created.headers["etag"]
+    assert client.get(f"{cell}/features/pin").headers["etag"] == etag
+    measured = client.post(
+        f"{cell}/features/pin/measurements", json={"points": [[0.6, 0.3, 0.3]] * 3}
+    )
+    assert measured.status_code == 201, measured.text
+    assert measured.headers["etag"] != etag
+    assert measured.json()["revision"] == measured.json()["world_revision"]
+    before = snapshot(client, cell)
+    assert_problem(
+        client.delete(f"{cell}/features/pin", headers={"If-Match": etag}), 412, "stale_version"
+    )
+    assert snapshot(client, cell) == before
+    assert len(client.get(f"{cell}/features/pin/measurements").json()) == 1
+    fresh = client.get(f"{cell}/features/pin").headers["etag"]
+    assert fresh == measured.headers["etag"]
+    gone = client.delete(f"{cell}/features/pin", headers={"If-Match": fresh})
+    assert gone.status_code == 204
+    assert int(gone.headers["world-revision"]) == client.get(cell).json()["revision"]
+    assert_problem(client.get(f"{cell}/features/pin"), 404, "not_found")
+
+
+def test_calibrate_revert_and_condition_answer_the_new_etag_and_refuse_a_stale_one(client, cell):
+    client.post(f"{cell}/nodes", json={"name": "axis", "kind": "frame", "parent": "block"})
+    measure_truth(client, cell)
+    etag = client.get(f"{cell}/nodes/block").headers["etag"]
+    cal = client.post(
+        f"{cell}/nodes/block/calibrate",
+        json={"features": list(FACES), "apply": True},
+        headers={"If-Match": etag},
+    )
+    assert cal.status_code == 200, cal.text
+    assert cal.headers["etag"] == f'"{client.get(f"{cell}/nodes/block").json()["version"]}"'
+    assert cal.json()["revision"] == client.get(cell).json()["revision"]
+    reverted = client.post(
+        f"{cell}/nodes/block/revert",
+        json={"to": "nominal"},
+        headers={"If-Match": cal.headers["etag"]},
+    )
+    assert reverted.status_code == 200, reverted.text
+    assert reverted.headers["etag"] == f'"{reverted.json()["node"]["version"]}"'
+    axis = client.get(f"{cell}/nodes/axis").headers["etag"]
+    done = client.post(
+        f"{cell}/nodes/axis/condition",
+        json={"feature": "top", "type": "C6"},
+        headers={"If-Match": axis},
+    )
+    assert done.status_code == 200, done.text
+    assert done.headers["etag"] == f'"{client.get(f"{cell}/nodes/axis").json()["version"]}"'
+    before = snapshot(client, cell)
+    assert_problem(
+        client.post(
+            f"{cell}/nodes/axis/condition",
+            json={"feature": "top", "type": "C3"},
+            headers={"If-Match": axis},
+        ),
+        412,
+        "stale_version",
+    )
+    assert snapshot(client, cell) == before

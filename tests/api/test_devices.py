@@ -232,3 +232,35 @@ def test_touch_sensor_reading_changes_as_an_object_enters_and_leaves(client, arm
     client.put(f"{arm}/devices/arm/joints", json={"values": [0.0, 0.0]})
     assert client.get(f"{arm}/sensors/probe/reading").json()["objects"] == []
     assert client.get(f"{arm}/sensors/block/reading").status_code == 422
+
+
+def test_joint_values_honour_if_match(client, arm):
+    got = client.get(f"{arm}/devices/arm/joints")
+    etag = got.headers["etag"]
+    assert (
+        etag
+        == f'"{got.json()["version"]}"'
+        == f'"{client.get(f"{arm}/nodes/arm").json()["version"]}"'
+    )
+    moved = client.put(
+        f"{arm}/devices/arm/joints", json={"values": [0.1, 0.2]}, headers={"If-Match": etag}
+    )
+    assert moved.status_code == 200, moved.text
+    assert moved.headers["etag"] == f'"{moved.json()["version"]}"' != etag
+    assert moved.json()["revision"] == client.get(arm).json()["revision"]
+    before = snapshot(client, arm)
+    assert_problem(
+        client.put(
+            f"{arm}/devices/arm/joints", json={"values": [0.5, 0.5]}, headers={"If-Match": etag}
+        ),
+        412,
+        "stale_version",
+    )
+    assert snapshot(client, arm) == before
+    assert client.get(f"{arm}/devices/arm/joints").json()["values"] == [0.1, 0.2]
+    again = client.put(
+        f"{arm}/devices/arm/joints",
+        json={"values": [0.5, 0.5]},
+        headers={"If-Match": moved.headers["etag"]},
+    )
+    assert again.status_code == 200 and again.json()["values"] == [0.5, 0.5]

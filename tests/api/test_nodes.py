@@ -358,3 +358,34 @@ def test_openapi_and_docs_are_served(client):
     assert "/api/v1/worlds/{world}/poses/{name}" in spec["paths"]
     assert "/api/v1/worlds/{world}/nodes:batch" in spec["paths"]
     assert client.get("/docs").status_code == 200
+
+
+def test_world_delete_honours_if_match(client, cell):
+    etag = client.get(cell).headers["etag"]
+    assert etag == f'"{client.get(cell).json()["revision"]}"'
+    client.put(f"{cell}/nodes/part/pose", json={"pose": at(1, 1, 1)})
+    before = snapshot(client, cell)
+    body = assert_problem(client.delete(cell, headers={"If-Match": etag}), 412, "stale_version")
+    assert body["current_version"] == str(before[0])
+    assert snapshot(client, cell) == before  # still there, unchanged
+    fresh = client.get(cell).headers["etag"]
+    assert client.delete(cell, headers={"If-Match": fresh}).status_code == 204
+    assert_problem(client.get(cell), 404, "not_found")
+
+
+def test_every_node_write_answers_its_revision_and_new_etag(client, cell):
+    revisions = []
+    for method, path, body in [
+        ("patch", "nodes/part", {"pose": at(0.02, 0, 0)}),
+        ("put", "nodes/part/pose", {"pose": at(0.5, 0.5, 1.0)}),
+        ("post", "nodes/part/attach", {"parent": "table"}),
+        ("post", "nodes/part/detach", None),
+    ]:
+        etag = client.get(f"{cell}/nodes/part").headers["etag"]
+        r = client.request(method, f"{cell}/{path}", json=body, headers={"If-Match": etag})
+        assert r.status_code == 200, r.text
+        out = r.json().get("node", r.json())
+        assert r.headers["etag"] == f'"{out["version"]}"' and out["version"] == int(etag[1:-1]) + 1
+        revisions.append(r.json().get("revision", out["revision"]))
+        assert out["revision"] == revisions[-1] == client.get(cell).json()["revision"]
+    assert revisions == sorted(revisions) and len(set(revisions)) == 4
