@@ -23,6 +23,7 @@ from sqlalchemy import Engine
 from sqlalchemy.orm import Session
 
 from api.persistence import repository as repo
+from rworld.errors import NotFoundError
 from rworld.model.tree import WorldTree
 
 
@@ -126,6 +127,10 @@ class TreeCache:
         with self._guard:
             return self._locks.setdefault(world_id, threading.RLock())
 
+    def cached_revision(self, world_id: int) -> int | None:
+        tree = self._trees.get(world_id)
+        return None if tree is None else tree.revision
+
     def fresh(self, session: Session, world_id: int, revision: int) -> WorldTree:
         """The tree of ``world_id`` at ``revision``, reloaded if the cache is behind."""
         tree = self._trees.get(world_id)
@@ -160,6 +165,14 @@ def reading(
         session.rollback()
         raise WorldBusyError(world_name)
     try:
+        if cache.cached_revision(world_id) != revision:
+            # A writer of this process may have committed since the revision was read
+            # (it commits under the lock we now hold): read it again, or the tree would
+            # be loaded with the newer rows and labelled with the older revision.
+            token = cache.probe.token() if cache.probe else None
+            again, revision = repo.world_revision(session, world_name)
+            if again != world_id:  # deleted and created again meanwhile: not the one we hold
+                raise NotFoundError(f"world {world_name!r} was deleted while it was read")
         tree = cache.fresh(session, world_id, revision)
         cache.mark_verified(world_name, world_id, token)
         yield WorldView(world_id, tree, revision)

@@ -1,4 +1,9 @@
-"""Start and stop a real ``rworld serve`` process for tests and benchmarks."""
+"""Start and stop a real ``rworld serve`` process for tests and benchmarks.
+
+:func:`running_server` is the simple form (start, yield the base URL, stop with
+SIGINT). :class:`ServerProcess` also kills the process outright (SIGKILL, as a crash
+would) and starts it again on the same port and database.
+"""
 
 from __future__ import annotations
 
@@ -7,6 +12,7 @@ import signal
 import socket
 import subprocess
 import sys
+import tempfile
 import time
 from collections.abc import Iterator
 from contextlib import contextmanager
@@ -18,6 +24,108 @@ def free_port() -> int:
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
         return int(s.getsockname()[1])
+
+
+class ServerProcess:
+    """One ``rworld serve`` on 127.0.0.1:``port`` over ``db_url``, started on demand.
+
+    The demo cell is left out unless ``demo``: tests start from an empty database.
+    """
+
+    def __init__(
+        self,
+        db_url: str,
+        port: int | None = None,
+        timeout: float = 30.0,
+        env: dict[str, str] | None = None,
+        demo: bool = False,
+    ) -> None:
+        self.db_url = db_url
+        self.port = port or free_port()
+        self.timeout = timeout
+        self.env = {**os.environ, "PYTHONUNBUFFERED": "1", **(env or {})}
+        self.demo = demo
+        self.base = f"http://127.0.0.1:{self.port}"
+        self.process: subprocess.Popen[str] | None = None
+        self.output: list[str] = []  # what every stopped process printed, in order
+
+    def start(self) -> str:
+        """Start the process and wait until it answers ``/health``; the base URL."""
+        if self.process is not None:
+            raise RuntimeError("the server is already running")
+        self._log = tempfile.TemporaryFile("w+")  # noqa: SIM115 (closed in _reap)
+        self.process = subprocess.Popen(
+            [
+                sys.executable,
+                "-m",
+                "rworld",
+                "serve",
+                "--port",
+                str(self.port),
+                "--db",
+                self.db_url,
+                "--log-level",
+                "warning",
+                *([] if self.demo else ["--empty"]),
+            ],
+            env=self.env,
+            # A file, not a pipe: a server that logs much (tracebacks under load) must
+            # never block on a pipe nobody reads while it runs.
+            stdout=self._log,
+            stderr=subprocess.STDOUT,
+            text=True,
+        )
+        deadline = time.monotonic() + self.timeout
+        while True:
+            if self.process.poll() is not None:
+                self._reap()
+                raise RuntimeError(f"rworld serve exited early:\n{self.output[-1]}")
+            try:
+                if httpx.get(f"{self.base}/api/v1/health", timeout=1.0).status_code == 200:
+                    return self.base
+            except httpx.TransportError:
+                pass
+            if time.monotonic() > deadline:
+                self.kill()
+                raise RuntimeError("rworld serve did not answer /health in time")
+            time.sleep(0.05)
+
+    def stop(self) -> None:
+        """Stop it as an operator would (SIGINT, SIGKILL after 15 s); no-op if stopped."""
+        if self.process is None:
+            return
+        self.process.send_signal(signal.SIGINT)
+        try:
+            self.process.wait(timeout=15)
+        except subprocess.TimeoutExpired:
+            self.process.kill()
+            self.process.wait()
+        self._reap()
+
+    def kill(self) -> None:
+        """SIGKILL: no shutdown, no flush, no lifespan (a crash, or the OOM killer)."""
+        if self.process is None:
+            return
+        self.process.kill()
+        self.process.wait()
+        self._reap()
+
+    def restart(self) -> str:
+        self.stop()
+        return self.start()
+
+    def _reap(self) -> None:
+        self._log.seek(0)
+        self.output.append(self._log.read())
+        self._log.close()
+        self.process = None
+
+    def __enter__(self) -> ServerProcess:
+        self.start()
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.stop()
 
 
 @contextmanager
@@ -32,48 +140,5 @@ def running_server(
 
     The demo cell is left out unless ``demo``: tests start from an empty database.
     """
-    port = port or free_port()
-    env = {**os.environ, "PYTHONUNBUFFERED": "1", **(env or {})}
-    process = subprocess.Popen(
-        [
-            sys.executable,
-            "-m",
-            "rworld",
-            "serve",
-            "--port",
-            str(port),
-            "--db",
-            db_url,
-            "--log-level",
-            "warning",
-            *([] if demo else ["--empty"]),
-        ],
-        env=env,
-        stdout=subprocess.PIPE,
-        stderr=subprocess.STDOUT,
-        text=True,
-    )
-    base = f"http://127.0.0.1:{port}"
-    try:
-        deadline = time.monotonic() + timeout
-        while True:
-            if process.poll() is not None:
-                raise RuntimeError(f"rworld serve exited early:\n{process.stdout.read()}")  # type: ignore[union-attr]
-            try:
-                if httpx.get(f"{base}/api/v1/health", timeout=1.0).status_code == 200:
-                    break
-            except httpx.TransportError:
-                pass
-            if time.monotonic() > deadline:
-                raise RuntimeError("rworld serve did not answer /health in time")
-            time.sleep(0.1)
-        yield base
-    finally:
-        process.send_signal(signal.SIGINT)
-        try:
-            process.wait(timeout=15)
-        except subprocess.TimeoutExpired:
-            process.kill()
-            process.wait()
-        if process.stdout:
-            process.stdout.close()
+    with ServerProcess(db_url, port, timeout, env, demo) as server:
+        yield server.base
