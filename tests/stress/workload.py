@@ -247,12 +247,12 @@ def run_clients(
     operations: int,
     seed: int,
     stop: threading.Event | None = None,
-    on_start: Callable[[], None] | None = None,
+    progress: Callable[[Outcome], None] | None = None,
 ) -> tuple[list[Outcome], float]:
     """``clients`` threads × ``operations`` each; (every outcome, wall seconds).
 
-    A client stops early once ``stop`` is set or after its first failed connection
-    (the server is gone).
+    ``progress`` sees every outcome as it comes. A client stops early once ``stop``
+    is set or after its first failed connection (the server is gone).
     """
     outcomes: list[list[Outcome]] = [[] for _ in range(clients)]
     barrier = threading.Barrier(clients + 1)
@@ -267,6 +267,8 @@ def run_clients(
                     return
                 outcome = client.step()
                 outcomes[index].append(outcome)
+                if progress is not None:
+                    progress(outcome)
                 if outcome.status is None:
                     return
 
@@ -275,8 +277,6 @@ def run_clients(
         thread.start()
     barrier.wait()
     start = time.perf_counter()
-    if on_start is not None:
-        on_start()
     for thread in threads:
         thread.join()
     wall = time.perf_counter() - start
