@@ -10,7 +10,7 @@ from fastapi import FastAPI, Request
 from fastapi.encoders import jsonable_encoder
 from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse
-from sqlalchemy.exc import IntegrityError
+from sqlalchemy.exc import IntegrityError, OperationalError
 from starlette.exceptions import HTTPException as StarletteHTTPException
 
 from rworld.errors import (
@@ -113,6 +113,36 @@ async def on_integrity_error(request: Request, exc: Exception) -> JSONResponse:
     )
 
 
+def is_busy(exc: OperationalError) -> bool:
+    """The database could not take the write in time: SQLite's lock held past the busy
+    timeout, or PostgreSQL breaking a deadlock or a serialisation conflict."""
+    message = str(exc.orig).lower()
+    sqlstate = getattr(exc.orig, "sqlstate", None)
+    return (
+        "database is locked" in message
+        or "database table is locked" in message
+        or sqlstate in ("40001", "40P01", "55P03")
+    )
+
+
+async def on_operational_error(request: Request, exc: Exception) -> JSONResponse:
+    """A busy database is a 503 the client may retry (the write rolled back), not a 500."""
+    assert isinstance(exc, OperationalError)
+    if not is_busy(exc):
+        return await on_unexpected_error(request, exc)
+    log.warning("database busy on %s %s: %s", request.method, request.url.path, exc.orig)
+    response = problem(
+        503,
+        "Database busy",
+        "the database could not take this request in time (another write held it); "
+        "nothing was changed: retry after a moment",
+        "database_busy",
+        request.url.path,
+    )
+    response.headers["Retry-After"] = "1"
+    return response
+
+
 async def on_unexpected_error(request: Request, exc: Exception) -> JSONResponse:
     request_id = uuid.uuid4().hex
     log.exception("unhandled error %s on %s %s", request_id, request.method, request.url.path)
@@ -131,4 +161,5 @@ def install(app: FastAPI) -> None:
     app.add_exception_handler(RequestValidationError, on_validation_error)
     app.add_exception_handler(StarletteHTTPException, on_http_error)
     app.add_exception_handler(IntegrityError, on_integrity_error)
+    app.add_exception_handler(OperationalError, on_operational_error)
     app.add_exception_handler(Exception, on_unexpected_error)

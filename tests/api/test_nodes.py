@@ -389,3 +389,31 @@ def test_every_node_write_answers_its_revision_and_new_etag(client, cell):
         revisions.append(r.json().get("revision", out["revision"]))
         assert out["revision"] == revisions[-1] == client.get(cell).json()["revision"]
     assert revisions == sorted(revisions) and len(set(revisions)) == 4
+
+
+def test_a_database_locked_past_the_busy_timeout_is_a_503_that_changes_nothing(tmp_path):
+    import sqlite3
+
+    from fastapi.testclient import TestClient
+
+    from api.main import create_app
+    from api.settings import Settings
+
+    path = tmp_path / "busy.db"
+    settings = Settings(database_url=f"sqlite:///{path}", sqlite_busy_timeout_ms=50)
+    with TestClient(create_app(settings)) as client:
+        assert client.post("/api/v1/worlds", json={"name": "cell"}).status_code == 201
+        make(client, "/api/v1/worlds/cell", "a", pose=at(1, 2, 3))
+        before = snapshot(client, "/api/v1/worlds/cell")
+        holder = sqlite3.connect(path, isolation_level=None)
+        holder.execute("BEGIN IMMEDIATE")  # another process holding the write lock
+        try:
+            r = client.put("/api/v1/worlds/cell/nodes/a/pose", json={"pose": at(4, 5, 6)})
+            assert_problem(r, 503, "database_busy")
+            assert r.headers["retry-after"] == "1"
+        finally:
+            holder.execute("ROLLBACK")
+            holder.close()
+        assert snapshot(client, "/api/v1/worlds/cell") == before
+        moved = client.put("/api/v1/worlds/cell/nodes/a/pose", json={"pose": at(4, 5, 6)})
+        assert moved.status_code == 200
