@@ -71,7 +71,18 @@ def get_feature(
 @router.delete(
     "/features/{feature}",
     status_code=status.HTTP_204_NO_CONTENT,
-    responses=ERRORS,
+    responses={
+        **ERRORS,
+        204: {
+            "description": "Deleted",
+            "headers": {
+                REVISION_HEADER: {
+                    "description": "The world revision the delete made",
+                    "schema": {"type": "integer"},
+                }
+            },
+        },
+    },
     summary="Delete a feature and its measurements (If-Match: its ETag; stale once measured)",
 )
 def delete_feature(
