@@ -119,46 +119,54 @@ def test_sigkill_at_random_moments_loses_no_acknowledged_write(db_url, capsys):
     acknowledged: list[workload.Outcome] = []
     started = time.perf_counter()
     kills_mid_write = 0
-    with ServerProcess(db_url) as server, httpx.Client(base_url=server.base, timeout=60) as http:
-        workload.setup_world(http)
-    for round_ in range(ROUNDS):
-        server.start()
-        killer = Killer(server, int(rng.integers(1, 120)), float(rng.uniform(0, 0.02)))
-        outcomes, _ = workload.run_clients(
-            server.base, CLIENTS, OPERATIONS, seed=round_, progress=killer.count
-        )
-        killer.join()
-        assert server.process is None  # killed mid-load, not after it
-        kills_mid_write += any(o.status is None and o.op in workload.WRITES for o in outcomes)
-        assert workload.server_errors(outcomes) == [], f"round {round_}"
-        acknowledged += [o for o in outcomes if o.acknowledged]
-        assert integrity_problems(db_url) == [], f"round {round_}"
-        revisions = [o.revision for o in acknowledged]
-        assert len(revisions) == len(set(revisions)), f"round {round_}: a revision was reused"
-        assert missing_writes(db_url, acknowledged) == [], f"round {round_}"
+    server = ServerProcess(db_url)
+    server.start()
+    try:
+        with httpx.Client(base_url=server.base, timeout=60) as http:
+            workload.setup_world(http)
+        for round_ in range(ROUNDS):
+            killer = Killer(server, int(rng.integers(1, 120)), float(rng.uniform(0, 0.02)))
+            outcomes, _ = workload.run_clients(
+                server.base, CLIENTS, OPERATIONS, seed=round_, progress=killer.count
+            )
+            killer.join()
+            assert server.process is None  # killed mid-load, not after it
+            kills_mid_write += any(o.status is None and o.op in workload.WRITES for o in outcomes)
+            assert workload.server_errors(outcomes) == [], f"round {round_}"
+            acknowledged += [o for o in outcomes if o.acknowledged]
 
-    with (
-        ServerProcess(db_url, port=server.port) as again,
-        httpx.Client(base_url=again.base, timeout=60) as http,
-    ):
-        # The service serves what the database holds: every node at least at the
-        # version last acknowledged for it, and exactly as acknowledged if no later.
-        served = {n["name"]: n for n in http.get(f"{workload.API}/nodes").json()}
-        latest: dict[str, dict] = {}
-        for o in sorted(acknowledged, key=lambda o: o.revision):
-            if o.op in ("move", "attach", "detach"):
-                latest[o.body.get("node", o.body)["name"]] = o.body.get("node", o.body)
-        for name, node in latest.items():
-            assert served[name]["version"] >= node["version"]
-            if served[name]["version"] == node["version"]:
-                assert served[name]["parent"] == node["parent"]
-                assert workload.close(served[name]["pose"]["matrix"], node["pose"]["matrix"])
-        health = http.get("/api/v1/health")
-        assert health.status_code == 200
+            server.start()  # the same port, the same database
+            assert integrity_problems(db_url) == [], f"round {round_}"
+            revisions = [o.revision for o in acknowledged]
+            assert len(revisions) == len(set(revisions)), f"round {round_}: a revision was reused"
+            assert missing_writes(db_url, acknowledged) == [], f"round {round_}"
+
+        with httpx.Client(base_url=server.base, timeout=60) as http:
+            served = {n["name"]: n for n in http.get(f"{workload.API}/nodes").json()}
+            # Every node at least at the version last acknowledged for it, and exactly
+            # as acknowledged if no later write (an unacknowledged one) changed it.
+            latest: dict[str, dict] = {}
+            for o in sorted(acknowledged, key=lambda o: o.revision):
+                if o.op in ("move", "attach", "detach"):
+                    latest[o.body.get("node", o.body)["name"]] = o.body.get("node", o.body)
+            for name, node in latest.items():
+                assert served[name]["version"] >= node["version"]
+                if served[name]["version"] == node["version"]:
+                    assert served[name]["parent"] == node["parent"]
+                    assert workload.close(served[name]["pose"]["matrix"], node["pose"]["matrix"])
+            # The node rows and the change log agree: the world rebuilt from the log at
+            # its last revision is the world served.
+            revision = http.get(workload.API).json()["revision"]
+            for name in served:
+                now = http.get(f"{workload.API}/poses/{name}").json()["pose"]["matrix"]
+                logged = http.get(f"{workload.API}/revisions/{revision}/poses/{name}").json()
+                assert workload.close(logged["pose"]["matrix"], now, 1e-12), name
+    finally:
+        server.stop()
     elapsed = time.perf_counter() - started
     with capsys.disabled():
         print(
             f"\ncrash: {ROUNDS} SIGKILLs ({kills_mid_write} with a write in flight), "
             f"{len(acknowledged)} acknowledged writes all present, database sound after "
-            f"each; {elapsed:.1f} s"
+            f"each restart; {elapsed:.1f} s"
         )
