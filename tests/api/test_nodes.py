@@ -417,3 +417,31 @@ def test_a_database_locked_past_the_busy_timeout_is_a_503_that_changes_nothing(t
         assert snapshot(client, "/api/v1/worlds/cell") == before
         moved = client.put("/api/v1/worlds/cell/nodes/a/pose", json={"pose": at(4, 5, 6)})
         assert moved.status_code == 200
+
+
+def test_a_write_answers_the_state_it_made_when_another_write_follows_at_once(
+    client, cell, monkeypatch
+):
+    """The answer is built inside the write's bracket: a write committed the instant
+    after (another client's) must not leak its pose or version into it."""
+    from contextlib import contextmanager
+
+    from api.services import nodes as service
+
+    original = service.writing
+
+    @contextmanager
+    def and_then_another(session, cache, world):
+        with original(session, cache, world) as view:
+            yield view
+        monkeypatch.setattr(service, "writing", original)
+        with client.app.state.sessionmaker() as other:
+            service.move_node(other, cache, world, "part", np.eye(4), "world")
+
+    monkeypatch.setattr(service, "writing", and_then_another)
+    answer = client.put(f"{cell}/nodes/part/pose", json={"pose": at(1, 2, 3)}).json()
+    assert answer["node"]["world_pose"]["position"] == [1, 2, 3]
+    now = client.get(f"{cell}/nodes/part").json()
+    assert now["world_pose"]["position"] == [0, 0, 0]  # the other write did happen, after
+    assert answer["node"]["version"] + 1 == now["version"]
+    assert answer["revision"] + 1 == now["revision"]
