@@ -141,7 +141,9 @@ class TreeCache:
 
     def evict(self, world_id: int) -> None:
         self._trees.pop(world_id, None)
-        self._verified = {k: v for k, v in self._verified.items() if v[0] != world_id}
+        # Over a copy of the items: another thread may be marking a world verified.
+        verified = list(self._verified.items())
+        self._verified = {k: v for k, v in verified if v[0] != world_id}
 
 
 class WorldBusyError(Exception):
