@@ -7,6 +7,7 @@ would) and starts it again on the same port and database.
 
 from __future__ import annotations
 
+import http.client
 import os
 import signal
 import socket
@@ -16,8 +17,6 @@ import tempfile
 import time
 from collections.abc import Iterator
 from contextlib import contextmanager
-
-import httpx2 as httpx
 
 
 def free_port() -> int:
@@ -80,15 +79,24 @@ class ServerProcess:
             if self.process.poll() is not None:
                 self._reap()
                 raise RuntimeError(f"rworld serve exited early:\n{self.output[-1]}")
-            try:
-                if httpx.get(f"{self.base}/api/v1/health", timeout=1.0).status_code == 200:
-                    return self.base
-            except httpx.TransportError:
-                pass
+            if self._healthy():
+                return self.base
             if time.monotonic() > deadline:
                 self.kill()
                 raise RuntimeError("rworld serve did not answer /health in time")
             time.sleep(0.05)
+
+    def _healthy(self) -> bool:
+        # The standard library's client: polling must not cost the starting server the
+        # CPU an httpx client's set-up takes (an SSL context each time).
+        connection = http.client.HTTPConnection("127.0.0.1", self.port, timeout=1.0)
+        try:
+            connection.request("GET", "/api/v1/health")
+            return connection.getresponse().status == 200
+        except OSError:
+            return False
+        finally:
+            connection.close()
 
     def stop(self) -> None:
         """Stop it as an operator would (SIGINT, SIGKILL after 15 s); no-op if stopped."""
