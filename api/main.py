@@ -57,7 +57,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app.state.settings = settings
     app.state.engine = engine
     app.state.sessionmaker = db.make_sessionmaker(engine)
-    app.state.tree_cache = TreeCache(probe)
+    app.state.tree_cache = TreeCache(probe, serialise_writes=engine.dialect.name == "sqlite")
     if settings.seed_demo:
         with app.state.sessionmaker() as session:
             demo.seed_if_empty(session, app.state.tree_cache)

@@ -92,7 +92,12 @@ class TreeCache:
     token, the cached tree is known to be current without a query.
     """
 
-    def __init__(self, probe: ChangeProbe | None = None) -> None:
+    def __init__(self, probe: ChangeProbe | None = None, serialise_writes: bool = False) -> None:
+        #: Held by every write of this process when ``serialise_writes`` (SQLite, which
+        #: takes one writer at a time anyway): the others wait here and wake as soon as
+        #: it is free, instead of in SQLite's busy handler, which polls with sleeps of up
+        #: to 100 ms and made the tail of the latency under concurrent writes.
+        self.write_lock: threading.RLock | None = threading.RLock() if serialise_writes else None
         self._trees: dict[int, WorldTree] = {}
         self._locks: dict[int, threading.RLock] = {}
         self._guard = threading.Lock()
@@ -213,6 +218,14 @@ def writing(session: Session, cache: TreeCache, world_name: str) -> Iterator[Wor
     when they refuse) and writes the rows it changed. On any failure the
     transaction rolls back, and the cached tree is dropped if it had changed.
     """
+    if cache.write_lock is None:
+        yield from _write(session, cache, world_name)
+        return
+    with cache.write_lock:
+        yield from _write(session, cache, world_name)
+
+
+def _write(session: Session, cache: TreeCache, world_name: str) -> Iterator[WorldView]:
     try:
         world = repo.claim_world(session, world_name)
     except BaseException:
