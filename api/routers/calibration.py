@@ -7,7 +7,7 @@ from typing import Annotated, Any
 from fastapi import APIRouter, Query, Request, Response, status
 
 from api.auth import Role, allow, requester
-from api.deps import CacheDep, IfMatch, SessionDep
+from api.deps import REVISION_HEADER, CacheDep, FeatureIfMatch, IfMatch, SessionDep
 from api.routers.nodes import ERRORS
 from api.schemas.calibration import (
     CalibrateRequest,
@@ -18,7 +18,7 @@ from api.schemas.calibration import (
     RevertRequest,
 )
 from api.services import calibration as service
-from api.services.nodes import Precondition
+from api.services.nodes import Precondition, etag
 from rworld.geometry.transforms import stack_points
 
 router = APIRouter(prefix="/worlds/{world}", tags=["calibration"])
@@ -43,6 +43,7 @@ def create_feature(
         session, cache, world, name, body.name, body.kind, body.nominal, body.tolerance
     )
     response.headers["Location"] = f"/api/v1/worlds/{world}/features/{body.name}"
+    response.headers["ETag"] = etag(out["etag"])
     return out
 
 
@@ -69,23 +70,46 @@ def features(world: str, session: SessionDep, cache: CacheDep) -> list[Any]:
 @router.get(
     "/features/{feature}",
     responses=ERRORS,
-    summary="A feature and its latest measurement",
+    summary="A feature and its latest measurement; its ETag changes with every measurement",
     dependencies=allow(Role.reader),
 )
-def get_feature(world: str, feature: str, session: SessionDep, cache: CacheDep) -> dict[str, Any]:
-    return service.get_feature(session, cache, world, feature)
+def get_feature(
+    world: str, feature: str, session: SessionDep, cache: CacheDep, response: Response
+) -> dict[str, Any]:
+    out = service.get_feature(session, cache, world, feature)
+    response.headers["ETag"] = etag(out["etag"])
+    return out
 
 
 @router.delete(
     "/features/{feature}",
     status_code=status.HTTP_204_NO_CONTENT,
-    responses=ERRORS,
-    summary="Delete a feature and its measurements",
+    responses={
+        **ERRORS,
+        204: {
+            "description": "Deleted",
+            "headers": {
+                REVISION_HEADER: {
+                    "description": "The world revision the delete made",
+                    "schema": {"type": "integer"},
+                }
+            },
+        },
+    },
+    summary="Delete a feature and its measurements (If-Match: its ETag; stale once measured)",
     dependencies=allow(Role.engineer),
 )
-def delete_feature(world: str, feature: str, session: SessionDep, cache: CacheDep) -> Response:
-    service.delete_feature(session, cache, world, feature)
-    return Response(status_code=status.HTTP_204_NO_CONTENT)
+def delete_feature(
+    world: str,
+    feature: str,
+    session: SessionDep,
+    cache: CacheDep,
+    if_match: FeatureIfMatch = None,
+) -> Response:
+    revision = service.delete_feature(session, cache, world, feature, if_match)
+    return Response(
+        status_code=status.HTTP_204_NO_CONTENT, headers={REVISION_HEADER: str(revision)}
+    )
 
 
 @router.post(
@@ -96,9 +120,14 @@ def delete_feature(world: str, feature: str, session: SessionDep, cache: CacheDe
     dependencies=allow(Role.operator),
 )
 def add_measurement(
-    world: str, feature: str, body: MeasurementCreate, session: SessionDep, cache: CacheDep
+    world: str,
+    feature: str,
+    body: MeasurementCreate,
+    session: SessionDep,
+    cache: CacheDep,
+    response: Response,
 ) -> dict[str, Any]:
-    return service.add_measurement(
+    out = service.add_measurement(
         session,
         cache,
         world,
@@ -109,6 +138,8 @@ def add_measurement(
         body.outside_point,
         body.last_point_is_outside,
     )
+    response.headers["ETag"] = etag(out["etag"])
+    return out
 
 
 @router.get(
@@ -141,9 +172,10 @@ def calibrate(
     session: SessionDep,
     cache: CacheDep,
     request: Request,
+    response: Response,
     if_match: IfMatch = None,
 ) -> dict[str, Any]:
-    return service.calibrate(
+    out = service.calibrate(
         session,
         cache,
         world,
@@ -156,6 +188,8 @@ def calibrate(
         requester(request, body.requested_by),
         Precondition(if_match),
     )
+    response.headers["ETag"] = etag(out["version"])
+    return out
 
 
 @router.get(
@@ -181,9 +215,10 @@ def revert(
     session: SessionDep,
     cache: CacheDep,
     request: Request,
+    response: Response,
     if_match: IfMatch = None,
 ) -> dict[str, Any]:
-    return service.revert(
+    out = service.revert(
         session,
         cache,
         world,
@@ -192,6 +227,8 @@ def revert(
         requester(request, body.requested_by),
         Precondition(if_match),
     )
+    response.headers["ETag"] = etag(out["version"])
+    return out
 
 
 @router.post(
@@ -206,9 +243,10 @@ def condition(
     body: ConditionRequest,
     session: SessionDep,
     cache: CacheDep,
+    response: Response,
     if_match: IfMatch = None,
 ) -> dict[str, Any]:
-    return service.condition(
+    out = service.condition(
         session,
         cache,
         world,
@@ -219,6 +257,8 @@ def condition(
         body.source,
         Precondition(if_match),
     )
+    response.headers["ETag"] = etag(out["version"])
+    return out
 
 
 @router.post(
@@ -234,10 +274,11 @@ def locate(
     session: SessionDep,
     cache: CacheDep,
     request: Request,
+    response: Response,
     if_match: IfMatch = None,
 ) -> dict[str, Any]:
     problem = body.model_dump(exclude_none=True, exclude={"resting_on", "apply", "requested_by"})
-    return service.locate(
+    out = service.locate(
         session,
         cache,
         world,
@@ -248,3 +289,5 @@ def locate(
         requester(request, body.requested_by),
         Precondition(if_match),
     )
+    response.headers["ETag"] = etag(out["version"])
+    return out

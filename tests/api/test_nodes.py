@@ -358,3 +358,90 @@ def test_openapi_and_docs_are_served(client):
     assert "/api/v1/worlds/{world}/poses/{name}" in spec["paths"]
     assert "/api/v1/worlds/{world}/nodes:batch" in spec["paths"]
     assert client.get("/docs").status_code == 200
+
+
+def test_world_delete_honours_if_match(client, cell):
+    etag = client.get(cell).headers["etag"]
+    assert etag == f'"{client.get(cell).json()["revision"]}"'
+    client.put(f"{cell}/nodes/part/pose", json={"pose": at(1, 1, 1)})
+    before = snapshot(client, cell)
+    body = assert_problem(client.delete(cell, headers={"If-Match": etag}), 412, "stale_version")
+    assert body["current_version"] == str(before[0])
+    assert snapshot(client, cell) == before  # still there, unchanged
+    fresh = client.get(cell).headers["etag"]
+    assert client.delete(cell, headers={"If-Match": fresh}).status_code == 204
+    assert_problem(client.get(cell), 404, "not_found")
+
+
+def test_every_node_write_answers_its_revision_and_new_etag(client, cell):
+    revisions = []
+    for method, path, body in [
+        ("patch", "nodes/part", {"pose": at(0.02, 0, 0)}),
+        ("put", "nodes/part/pose", {"pose": at(0.5, 0.5, 1.0)}),
+        ("post", "nodes/part/attach", {"parent": "table"}),
+        ("post", "nodes/part/detach", None),
+    ]:
+        etag = client.get(f"{cell}/nodes/part").headers["etag"]
+        r = client.request(method, f"{cell}/{path}", json=body, headers={"If-Match": etag})
+        assert r.status_code == 200, r.text
+        out = r.json().get("node", r.json())
+        assert r.headers["etag"] == f'"{out["version"]}"' and out["version"] == int(etag[1:-1]) + 1
+        revisions.append(r.json().get("revision", out["revision"]))
+        assert out["revision"] == revisions[-1] == client.get(cell).json()["revision"]
+    assert revisions == sorted(revisions) and len(set(revisions)) == 4
+
+
+def test_a_database_locked_past_the_busy_timeout_is_a_503_that_changes_nothing(tmp_path):
+    import sqlite3
+
+    from fastapi.testclient import TestClient
+
+    from api.main import create_app
+    from api.settings import Settings
+
+    path = tmp_path / "busy.db"
+    settings = Settings(database_url=f"sqlite:///{path}", sqlite_busy_timeout_ms=50)
+    with TestClient(create_app(settings)) as client:
+        assert client.post("/api/v1/worlds", json={"name": "cell"}).status_code == 201
+        make(client, "/api/v1/worlds/cell", "a", pose=at(1, 2, 3))
+        before = snapshot(client, "/api/v1/worlds/cell")
+        holder = sqlite3.connect(path, isolation_level=None)
+        holder.execute("BEGIN IMMEDIATE")  # another process holding the write lock
+        try:
+            r = client.put("/api/v1/worlds/cell/nodes/a/pose", json={"pose": at(4, 5, 6)})
+            assert_problem(r, 503, "database_busy")
+            assert r.headers["retry-after"] == "1"
+        finally:
+            holder.execute("ROLLBACK")
+            holder.close()
+        assert snapshot(client, "/api/v1/worlds/cell") == before
+        moved = client.put("/api/v1/worlds/cell/nodes/a/pose", json={"pose": at(4, 5, 6)})
+        assert moved.status_code == 200
+
+
+def test_a_write_answers_the_state_it_made_when_another_write_follows_at_once(
+    client, cell, monkeypatch
+):
+    """The answer is built inside the write's bracket: a write committed the instant
+    after (another client's) must not leak its pose or version into it."""
+    from contextlib import contextmanager
+
+    from api.services import nodes as service
+
+    original = service.writing
+
+    @contextmanager
+    def and_then_another(session, cache, world):
+        with original(session, cache, world) as view:
+            yield view
+        monkeypatch.setattr(service, "writing", original)
+        with client.app.state.sessionmaker() as other:
+            service.move_node(other, cache, world, "part", np.eye(4), "world")
+
+    monkeypatch.setattr(service, "writing", and_then_another)
+    answer = client.put(f"{cell}/nodes/part/pose", json={"pose": at(1, 2, 3)}).json()
+    assert answer["node"]["world_pose"]["position"] == [1, 2, 3]
+    now = client.get(f"{cell}/nodes/part").json()
+    assert now["world_pose"]["position"] == [0, 0, 0]  # the other write did happen, after
+    assert answer["node"]["version"] + 1 == now["version"]
+    assert answer["revision"] + 1 == now["revision"]
