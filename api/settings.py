@@ -6,6 +6,7 @@ import os
 from dataclasses import dataclass, field
 
 DEFAULT_DATABASE_URL = "sqlite:///rworld.db"
+AUTH_MODES = ("open", "tokens")
 
 #: The limits, each with the environment variable that sets it.
 ENV_LIMITS = {
@@ -25,6 +26,11 @@ class Settings:
     points of one fit or measurement, ``max_batch_nodes`` the nodes one request creates
     (a batch, a device with its links and TCPs, a URDF import): 413 beyond them, the
     database untouched. Each has its ``RWORLD_*`` variable (:meth:`from_env`).
+
+    ``auth`` is ``"open"`` (no tokens; every caller acts as an admin: a single user
+    on loopback, where ``rworld serve`` refuses any other address) or ``"tokens"``
+    (every request but health and the docs needs ``Authorization: Bearer``).
+    ``cors_origins`` lists the browser origins allowed to call the API; none by default.
     """
 
     database_url: str = DEFAULT_DATABASE_URL
@@ -36,6 +42,13 @@ class Settings:
     seed_demo: bool = False
     sqlite_busy_timeout_ms: int = 10_000
     cors_origins: tuple[str, ...] = field(default_factory=tuple)
+    auth: str = "open"
+    #: How long a process trusts its copy of the live tokens (a revocation's delay).
+    token_cache_seconds: float = 2.0
+
+    def __post_init__(self) -> None:
+        if self.auth not in AUTH_MODES:
+            raise ValueError(f"auth must be one of {', '.join(AUTH_MODES)}, not {self.auth!r}")
 
     @classmethod
     def from_env(cls, **overrides: object) -> Settings:
@@ -46,5 +59,9 @@ class Settings:
         for name, variable in ENV_LIMITS.items():
             if limit := os.environ.get(variable):
                 env[name] = int(limit)
+        if auth := os.environ.get("RWORLD_AUTH"):
+            env["auth"] = auth
+        if origins := os.environ.get("RWORLD_CORS_ORIGINS"):
+            env["cors_origins"] = tuple(o.strip() for o in origins.split(",") if o.strip())
         env.update({k: v for k, v in overrides.items() if v is not None})
         return cls(**env)  # type: ignore[arg-type]

@@ -23,6 +23,7 @@ from sqlalchemy import Engine
 from sqlalchemy.orm import Session
 
 from api.persistence import repository as repo
+from rworld.errors import NotFoundError
 from rworld.model.tree import WorldTree
 
 
@@ -91,7 +92,12 @@ class TreeCache:
     token, the cached tree is known to be current without a query.
     """
 
-    def __init__(self, probe: ChangeProbe | None = None) -> None:
+    def __init__(self, probe: ChangeProbe | None = None, serialise_writes: bool = False) -> None:
+        #: Held by every write of this process when ``serialise_writes`` (SQLite, which
+        #: takes one writer at a time anyway): the others wait here and wake as soon as
+        #: it is free, instead of in SQLite's busy handler, which polls with sleeps of up
+        #: to 100 ms and made the tail of the latency under concurrent writes.
+        self.write_lock: threading.RLock | None = threading.RLock() if serialise_writes else None
         self._trees: dict[int, WorldTree] = {}
         self._locks: dict[int, threading.RLock] = {}
         self._guard = threading.Lock()
@@ -126,6 +132,10 @@ class TreeCache:
         with self._guard:
             return self._locks.setdefault(world_id, threading.RLock())
 
+    def cached_revision(self, world_id: int) -> int | None:
+        tree = self._trees.get(world_id)
+        return None if tree is None else tree.revision
+
     def fresh(self, session: Session, world_id: int, revision: int) -> WorldTree:
         """The tree of ``world_id`` at ``revision``, reloaded if the cache is behind."""
         tree = self._trees.get(world_id)
@@ -136,7 +146,9 @@ class TreeCache:
 
     def evict(self, world_id: int) -> None:
         self._trees.pop(world_id, None)
-        self._verified = {k: v for k, v in self._verified.items() if v[0] != world_id}
+        # Over a copy of the items: another thread may be marking a world verified.
+        verified = list(self._verified.items())
+        self._verified = {k: v for k, v in verified if v[0] != world_id}
 
 
 class WorldBusyError(Exception):
@@ -160,6 +172,14 @@ def reading(
         session.rollback()
         raise WorldBusyError(world_name)
     try:
+        if cache.cached_revision(world_id) != revision:
+            # A writer of this process may have committed since the revision was read
+            # (it commits under the lock we now hold): read it again, or the tree would
+            # be loaded with the newer rows and labelled with the older revision.
+            token = cache.probe.token() if cache.probe else None
+            again, revision = repo.world_revision(session, world_name)
+            if again != world_id:  # deleted and created again meanwhile: not the one we hold
+                raise NotFoundError(f"world {world_name!r} was deleted while it was read")
         tree = cache.fresh(session, world_id, revision)
         cache.mark_verified(world_name, world_id, token)
         yield WorldView(world_id, tree, revision)
@@ -198,6 +218,14 @@ def writing(session: Session, cache: TreeCache, world_name: str) -> Iterator[Wor
     when they refuse) and writes the rows it changed. On any failure the
     transaction rolls back, and the cached tree is dropped if it had changed.
     """
+    if cache.write_lock is None:
+        yield from _write(session, cache, world_name)
+        return
+    with cache.write_lock:
+        yield from _write(session, cache, world_name)
+
+
+def _write(session: Session, cache: TreeCache, world_name: str) -> Iterator[WorldView]:
     try:
         world = repo.claim_world(session, world_name)
     except BaseException:

@@ -1,7 +1,8 @@
 """Schemathesis against a real ``rworld serve`` on a SQLite file: every operation of the
 service's own ``/openapi.json``, with valid (positive) and invalid (negative) inputs.
 
-Each response must be no 5xx, carry a status code the schema documents for the
+The service runs in token mode with an admin token (``AdminToken``). Each response
+must be no 5xx, carry a status code the schema documents for the
 operation, the content type documented for it, the documented headers, and a body
 that conforms to the documented schema (the problem-details model for errors).
 
@@ -34,6 +35,8 @@ from schemathesis.specs.openapi.checks import (
 )
 
 from api.main import create_app
+from api.persistence import db
+from api.services import tokens
 from api.services.demo import demo_cell
 from api.settings import Settings
 from rworld.cells import Cell, apply_plan, current_features, current_nodes, load_cell, plan
@@ -65,9 +68,18 @@ def cells() -> list[Cell]:
     return [demo_cell(), load_cell(FUZZ_CELL.read_text("utf-8"), source=str(FUZZ_CELL))]
 
 
+#: The admin token the fuzzed service (in token mode) was given; set by ``server``.
+TOKEN: dict[str, str] = {}
+
+
+def new_admin_token() -> None:
+    with db.one_session(TOKEN["db"]) as session:
+        TOKEN["admin"] = tokens.create_token(session, "fuzz", "admin")["token"]
+
+
 def restore(base: str) -> None:
     """Make the service's worlds match the cell files again (create, re-attach, delete)."""
-    with Client(base) as client:
+    with Client(base, token=TOKEN["admin"]) as client:
         for cell in cells():
             for name, world in cell.worlds.items():
                 actions = plan(world, current_nodes(client, name), current_features(client, name))
@@ -90,8 +102,12 @@ def known_values() -> dict[str, dict[str, list[Any]]]:
 
 @pytest.fixture(scope="module")
 def server(tmp_path_factory: pytest.TempPathFactory) -> Iterator[str]:
-    db = tmp_path_factory.mktemp("fuzz") / "rworld.db"
-    with running_server(f"sqlite:///{db}", demo=True) as base:
+    db_url = f"sqlite:///{tmp_path_factory.mktemp('fuzz') / 'rworld.db'}"
+    db.upgrade(db_url)
+    TOKEN["db"] = db_url
+    new_admin_token()
+    # Token mode: the schema's Bearer scheme holds, a request without it is a 401.
+    with running_server(db_url, demo=True, env={"RWORLD_AUTH": "tokens"}) as base:
         restore(base)
         yield base
 
@@ -143,6 +159,22 @@ def flatmap_path_parameters(
     )
 
 
+#: What AdminToken gives cases generated before the server (and its token) exists:
+#: schemathesis builds some while collecting; the test swaps in the real one.
+PENDING = "rwt_pending"
+
+
+@schema.auth(refresh_interval=None)
+class AdminToken:
+    """The admin token, on every case schemathesis does not test without one."""
+
+    def get(self, case: schemathesis.Case, context: schemathesis.AuthContext) -> str:
+        return TOKEN.get("admin", PENDING)
+
+    def set(self, case: schemathesis.Case, data: str, context: schemathesis.AuthContext) -> None:
+        case.headers = {**(case.headers or {}), "Authorization": f"Bearer {data}"}
+
+
 def _is_events(context: schemathesis.HookContext) -> bool:
     return context.operation is not None and context.operation.path.endswith("/events")
 
@@ -184,6 +216,12 @@ def test_served_schema_is_the_one_fuzzed(server: str) -> None:
 
 @pytest.fixture(autouse=True)
 def fresh_worlds(server: str) -> None:
+    # DELETE /tokens/{id} may have revoked the admin token: a new one, then the worlds.
+    probe = httpx.get(
+        f"{server}/api/v1/worlds", headers={"Authorization": f"Bearer {TOKEN['admin']}"}
+    )
+    if probe.status_code == 401:
+        new_admin_token()
     restore(server)
 
 
@@ -195,6 +233,8 @@ def fresh_worlds(server: str) -> None:
     derandomize=DERANDOMIZE,
 )
 def test_api_conforms_to_its_schema(case: schemathesis.Case, server: str) -> None:
+    if (case.headers or {}).get("Authorization") == f"Bearer {PENDING}":
+        case.headers = {**case.headers, "Authorization": f"Bearer {TOKEN['admin']}"}
     response = case.call_and_validate(base_url=server, checks=CHECKS, timeout=60)
     documented = case.method.upper() == case.operation.method.upper()
     CASES[case.operation.label if documented else "(undocumented methods, 405 expected)"] += 1
