@@ -31,7 +31,11 @@ def running_server(
     """A ``rworld serve`` subprocess on 127.0.0.1; yields its base URL, stops it after.
 
     The demo cell is left out unless ``demo``: tests start from an empty database.
+    While ``RWORLD_TEST_POSTGRES_URL`` is set, the tests run on PostgreSQL: a SQLite
+    ``db_url`` is refused (take it from the ``db_url`` fixture).
     """
+    if os.environ.get("RWORLD_TEST_POSTGRES_URL") and db_url.startswith("sqlite"):
+        raise AssertionError(f"a SQLite database ({db_url}) in a PostgreSQL test run")
     port = port or free_port()
     env = {**os.environ, "PYTHONUNBUFFERED": "1", **(env or {})}
     process = subprocess.Popen(

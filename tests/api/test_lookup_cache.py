@@ -2,15 +2,15 @@
 
 from __future__ import annotations
 
-import pytest
 from fastapi.testclient import TestClient
 
 from api.main import create_app
 from api.services import nodes as service
-from tests.conftest import POSTGRES
+from tests.conftest import POSTGRES, sqlite_only
 
-# The change probe (PRAGMA data_version) is SQLite's; on PostgreSQL every lookup checks.
-sqlite_only = pytest.mark.skipif(bool(POSTGRES), reason="the change probe is SQLite's")
+# The change probe (PRAGMA data_version) is SQLite's; on PostgreSQL every lookup checks
+# the world's revision (test_a_write_by_another_app_is_seen_by_every_read, both).
+probe_test = sqlite_only("the change probe is PRAGMA data_version")
 
 MOVE = {"pose": {"position": [1.0, 2.0, 3.0], "quaternion": [0, 0, 0, 1]}}
 
@@ -27,7 +27,7 @@ def seed(client: TestClient) -> None:
         client.post("/api/v1/worlds/cell/nodes", json=body).raise_for_status()
 
 
-@sqlite_only
+@probe_test
 def test_cached_answer_equals_the_database_answer(client):
     seed(client)
     slow = client.get("/api/v1/worlds/cell/poses/c", params={"relative_to": "a"}).json()
@@ -38,7 +38,7 @@ def test_cached_answer_equals_the_database_answer(client):
     assert client.get("/api/v1/worlds/cell/poses/c", params={"relative_to": "a"}).json() == slow
 
 
-@sqlite_only
+@probe_test
 def test_a_write_by_another_process_is_seen_by_the_next_lookup(settings):
     with TestClient(create_app(settings)) as one, TestClient(create_app(settings)) as two:
         seed(one)
@@ -50,6 +50,27 @@ def test_a_write_by_another_process_is_seen_by_the_next_lookup(settings):
         after = one.get("/api/v1/worlds/cell/poses/c").json()["pose"]
         assert after != before
         assert after == two.get("/api/v1/worlds/cell/poses/c").json()["pose"]
+
+
+def test_a_write_by_another_app_is_seen_by_every_read(settings):
+    """Two apps on one database (two processes' caches): each read after the other's
+    write answers the new state: lookups, the tree, the node and its ETag."""
+    with TestClient(create_app(settings)) as one, TestClient(create_app(settings)) as two:
+        seed(one)
+        reads = {
+            "pose": lambda c: c.get("/api/v1/worlds/cell/poses/c").json()["pose"],
+            "tree": lambda c: c.get("/api/v1/worlds/cell/tree").json(),
+            "node": lambda c: c.get("/api/v1/worlds/cell/nodes/a").json(),
+            "etag": lambda c: c.get("/api/v1/worlds/cell/nodes/a").headers["etag"],
+        }
+        before = {k: read(one) for k, read in reads.items()}  # warms one's cache
+        assert before == {k: read(two) for k, read in reads.items()}
+        two.put("/api/v1/worlds/cell/nodes/a/pose", json=MOVE).raise_for_status()
+        after = {k: read(one) for k, read in reads.items()}
+        assert all(after[k] != before[k] for k in reads)
+        assert after == {k: read(two) for k, read in reads.items()}
+        if POSTGRES:  # no probe: the cache is never trusted without a query
+            assert service.lookup_pose_cached(one.app.state.tree_cache, "cell", "c", "a") is None
 
 
 def test_errors_fall_through_to_problem_details(client):

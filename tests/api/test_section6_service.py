@@ -12,8 +12,6 @@ the reported covariance says so, and the 30 µm requirement needs the dense plan
 
 from __future__ import annotations
 
-from pathlib import Path
-
 import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
@@ -58,11 +56,10 @@ def probe_circle(circle, rng, n=200):
     return P + rng.normal(scale=NOISE, size=P.shape)
 
 
-def test_section6_object_calibrated_through_the_service(tmp_path: Path):
+def test_section6_object_calibrated_through_the_service(db_url: str):
     nominal_pose = T_WORLD_OBJECT @ invert(ERROR)  # the model is off by mm and degrees
     rng = np.random.default_rng(61)
-    db = f"sqlite:///{tmp_path / 'cell.db'}"
-    with running_server(db) as base, Client(base) as rw:
+    with running_server(db_url) as base, Client(base) as rw:
         w = "section6"
         rw.create_world(w)
         rw.create_node(w, "object", "object", pose=nominal_pose)
@@ -156,7 +153,7 @@ def test_section6_object_calibrated_through_the_service(tmp_path: Path):
             for n in ("object", "frame2", "frame3", "frame4", "frame5", "part", "grip")
         }
 
-    with running_server(db) as base, Client(base) as rw:
+    with running_server(db_url) as base, Client(base) as rw:
         for name, pose in before_restart.items():
             assert np.array_equal(rw.pose(w, name), pose), name  # a restart changes nothing
         rw.revert(w, "object", "nominal")

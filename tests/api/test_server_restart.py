@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-from pathlib import Path
-
 import httpx2 as httpx
 import numpy as np
 import pytest
@@ -14,8 +12,7 @@ from tests.api.server import running_server
 pytestmark = pytest.mark.server
 
 
-def test_poses_survive_a_restart(tmp_path: Path):
-    db_url = f"sqlite:///{tmp_path / 'cell.db'}"
+def test_poses_survive_a_restart(db_url: str):
     rng = np.random.default_rng(11)
     nodes = []
     for i in range(60):
@@ -47,7 +44,6 @@ def test_poses_survive_a_restart(tmp_path: Path):
             for n in nodes
         }
         tree_before = http.get("/api/v1/worlds/cell/tree").json()
-    assert Path(tmp_path / "cell.db").exists()
     with running_server(db_url) as base, httpx.Client(base_url=base) as http:
         after = {
             name: http.get(f"/api/v1/worlds/cell/poses/{name}").json()["pose"] for name in before
@@ -56,8 +52,7 @@ def test_poses_survive_a_restart(tmp_path: Path):
         assert http.get("/api/v1/worlds/cell/tree").json() == tree_before
 
 
-def test_a_first_run_serves_the_demo_cell_once(tmp_path: Path):
-    db_url = f"sqlite:///{tmp_path / 'demo.db'}"
+def test_a_first_run_serves_the_demo_cell_once(db_url: str):
     with running_server(db_url, demo=True) as base, httpx.Client(base_url=base) as http:
         worlds = http.get("/api/v1/worlds").json()["worlds"]
         assert [w["name"] for w in worlds] == ["demo"] and worlds[0]["node_count"] == 8

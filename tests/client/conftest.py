@@ -9,9 +9,8 @@ from tests.api.server import running_server
 
 
 @pytest.fixture(scope="module")
-def server(tmp_path_factory: pytest.TempPathFactory) -> Iterator[str]:
-    db = tmp_path_factory.mktemp("client") / "rworld.db"
-    with running_server(f"sqlite:///{db}", env={"RWORLD_MAX_BODY_BYTES": "1000000"}) as base:
+def server(module_db_url: str) -> Iterator[str]:
+    with running_server(module_db_url, env={"RWORLD_MAX_BODY_BYTES": "1000000"}) as base:
         yield base
 
 

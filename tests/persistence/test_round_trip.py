@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-from pathlib import Path
-
 import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
@@ -17,8 +15,8 @@ from rworld.model.tree import WorldTree, new_node
 
 
 @pytest.fixture
-def session(tmp_path: Path):
-    url = f"sqlite:///{tmp_path / 'r.db'}"
+def session(db_url: str):
+    url = db_url
     db.upgrade(url)
     engine = db.make_engine(url)
     with db.make_sessionmaker(engine)() as s:

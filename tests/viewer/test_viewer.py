@@ -43,8 +43,8 @@ def browser() -> Iterator[object]:
         instance.close()
 
 
-def test_viewer_shows_the_cell_and_follows_changes(browser, tmp_path: Path):
-    with running_server(f"sqlite:///{tmp_path / 'v.db'}", demo=True) as base:
+def test_viewer_shows_the_cell_and_follows_changes(browser, db_url: str):
+    with running_server(db_url, demo=True) as base:
         page = browser.new_page(viewport={"width": 1280, "height": 800})  # type: ignore[attr-defined]
         problems: list[str] = []
         page.on("console", lambda m: problems.append(m.text) if m.type == "error" else None)
