@@ -143,9 +143,15 @@ _NODE_COLUMNS = (
 
 
 def load_tree(session: Session, world: WorldRecord | tuple[int, int]) -> WorldTree:
-    """The whole tree of a world at its stored revision."""
+    """The whole tree of a world at its stored revision.
+
+    Rows come in creation order (their ids): the tree keeps nodes and children in that
+    order, so every process (and every reload) answers the same order.
+    """
     world_id, revision = (world.id, world.revision) if isinstance(world, WorldRecord) else world
-    rows = session.execute(select(*_NODE_COLUMNS).where(NodeRow.world_id == world_id)).mappings()
+    rows = session.execute(
+        select(*_NODE_COLUMNS).where(NodeRow.world_id == world_id).order_by(NodeRow.id)
+    ).mappings()
     return WorldTree((node_from_values(r) for r in rows), revision=revision)
 
 

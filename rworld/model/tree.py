@@ -105,15 +105,23 @@ class WorldTree:
 
     ``revision`` counts changes to the world; the world-pose cache holds for one
     revision only. The world root (:data:`WORLD`) is implicit: the identity.
+
+    Nodes, and every node's children, are kept in the order the nodes were created,
+    whatever was re-parented since: a tree built from its nodes in that order (as the
+    database returns them) is the same tree, children in the same order, so every
+    process serving a world and every restart answer one order.
     """
 
     def __init__(self, nodes: Iterable[Node] = (), revision: int = 0) -> None:
         self._nodes: dict[str, Node] = {}
         self._children: dict[str, dict[str, None]] = {WORLD: {}}
+        self._rank: dict[str, int] = {}  # creation order
+        self._created = 0
         self.revision = revision
         self._world_poses: dict[str, Array] = {WORLD: _IDENTITY}
-        pending = list(nodes)
-        for node in _parents_first(pending):
+        pending = list(nodes)  # in creation order
+        _parents_first(pending)  # raises on a missing parent or a cycle
+        for node in pending:
             self._insert(node)
 
     # ----------------------------------------------------------------- queries
@@ -144,7 +152,8 @@ class WorldTree:
         return name == WORLD or name in self._nodes
 
     def children(self, name: str) -> list[str]:
-        """Names of the direct children of ``name`` (the world root too), in insertion order."""
+        """Names of the direct children of ``name`` (the world root too), in the order
+        the nodes were created (a node re-parented here takes its place by that order)."""
         self._require(name)
         return list(self._children.get(name, ()))
 
@@ -437,6 +446,7 @@ class WorldTree:
         removed = [name, *self.descendants(name)]
         for gone in reversed(removed):
             node = self._nodes.pop(gone)
+            del self._rank[gone]
             self._children[node.parent].pop(gone, None)
             self._children.pop(gone, None)
         self._bump()
@@ -459,6 +469,8 @@ class WorldTree:
             raise NotFoundError(f"no node {name!r} in this world")
 
     def _insert(self, node: Node) -> None:
+        self._rank[node.name] = self._created  # the newest: last among its siblings
+        self._created += 1
         self._nodes[node.name] = node
         self._children.setdefault(node.parent, {})[node.name] = None
 
@@ -466,7 +478,10 @@ class WorldTree:
         old = self._nodes[node.name]
         if old.parent != node.parent:
             self._children[old.parent].pop(node.name, None)
-            self._children.setdefault(node.parent, {})[node.name] = None
+            # Among its new siblings in creation order, not last: as a reload has it.
+            siblings = [*self._children.get(node.parent, ()), node.name]
+            siblings.sort(key=self._rank.__getitem__)
+            self._children[node.parent] = dict.fromkeys(siblings)
         self._nodes[node.name] = node
         self._bump()
         return [node]

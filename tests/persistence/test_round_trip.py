@@ -74,3 +74,31 @@ def test_deleting_a_node_cascades_down_its_subtree(session):
     repo.delete_node(session, world.id, "a")
     session.commit()
     assert len(repo.load_tree(session, repo.find_world(session, "w"))) == 0
+
+
+def test_a_reloaded_tree_keeps_the_order_of_nodes_and_children(session):
+    """Re-parented, moved and re-created nodes come back from the database (PostgreSQL
+    returns updated rows in any order unless asked) in the order the tree has them."""
+    rng = np.random.default_rng(3)
+    tree = sample_tree(rng)
+    world = repo.create_world(session, "w")
+    repo.insert_nodes(session, world.id, list(tree))
+    for step in range(40):
+        names = [n.name for n in tree]
+        name = names[int(rng.integers(len(names)))]
+        if step % 5 == 4:
+            removed = tree.remove(name, cascade=True)
+            repo.delete_node(session, world.id, name, removed)
+            added = tree.add_many([new_node(f"new{step}", "frame", None)])
+            repo.insert_nodes(session, world.id, added)
+            continue
+        forbidden = {name, *tree.descendants(name)}
+        parents = ["world", *(n for n in names if n not in forbidden)]
+        changed = tree.attach(name, parents[int(rng.integers(len(parents)))])
+        changed += tree.move(names[int(rng.integers(len(names)))], np.eye(4))
+        repo.update_nodes(session, world.id, changed)
+        session.commit()
+    loaded = repo.load_tree(session, repo.find_world(session, "w"))
+    assert [n.name for n in loaded] == [n.name for n in tree]
+    for name in ["world", *(n.name for n in tree)]:
+        assert loaded.children(name) == tree.children(name), name

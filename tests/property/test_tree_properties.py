@@ -83,3 +83,36 @@ def test_attach_keeps_world_or_relative_pose(seed, size, keep_world):
         np.testing.assert_allclose(tree.world_pose(name), world_before, atol=1e-9)
     else:
         np.testing.assert_allclose(tree.relative_pose(name, parent), relative_before, atol=1e-9)
+
+
+def shape(tree: WorldTree) -> tuple[list[str], dict[str, list[str]]]:
+    """The tree's orders: its nodes, and every node's (and the world's) children."""
+    return [n.name for n in tree], {p: tree.children(p) for p in ["world", *(n.name for n in tree)]}
+
+
+@settings(max_examples=60, deadline=None)
+@given(seeds, st.integers(3, 30))
+def test_a_tree_rebuilt_from_its_nodes_in_order_is_the_same_tree(seed, size):
+    """What a reload from the database (rows in creation order) or another process sees:
+    children in creation order, whatever was re-parented, removed or added since."""
+    tree, rng = random_tree(seed, size)
+    created = size
+    for _ in range(3 * size):
+        names = [n.name for n in tree]
+        name = names[int(rng.integers(len(names)))] if names else None
+        action = rng.random() if names else 1.0
+        if action < 0.6:  # re-parent, under the world or a node outside its subtree
+            forbidden = {name, *tree.descendants(name)}
+            parents = ["world", *(n for n in names if n not in forbidden)]
+            tree.attach(name, parents[int(rng.integers(len(parents)))])
+        elif action < 0.8:
+            tree.remove(name, cascade=True)
+        else:
+            tree.add(new_node(f"n{created}", "frame", name, "rigid", np.eye(4)))
+            created += 1
+        rebuilt = WorldTree(list(tree))
+        assert shape(rebuilt) == shape(tree)
+        for n in tree:
+            assert rebuilt.children(n.name) == sorted(
+                tree.children(n.name), key=lambda c: int(c[1:])
+            )
