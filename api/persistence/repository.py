@@ -155,6 +155,28 @@ def load_tree(session: Session, world: WorldRecord | tuple[int, int]) -> WorldTr
     return WorldTree((node_from_values(r) for r in rows), revision=revision)
 
 
+def load_current_tree(session: Session, world_id: int) -> WorldTree:
+    """The whole tree of a world at the revision it is stored at now, both read in one
+    statement: a commit between two statements cannot pair a revision with the nodes of
+    the next one (SQLite reads each statement alone, PostgreSQL reads committed data)."""
+    rows = session.execute(
+        select(_WORLD_TABLE.c.revision, *_NODE_COLUMNS)
+        .select_from(_WORLD_TABLE)
+        .outerjoin(NodeRow, NodeRow.world_id == _WORLD_TABLE.c.id)
+        .where(_WORLD_TABLE.c.id == world_id)
+        .order_by(NodeRow.id)
+    ).mappings()
+    nodes = []
+    revision = None
+    for row in rows:
+        revision = row["revision"]
+        if row["name"] is not None:  # the outer join's one row of a world without nodes
+            nodes.append(node_from_values(row))
+    if revision is None:
+        raise NotFoundError("the world was deleted while it was being read; it no longer exists")
+    return WorldTree(nodes, revision=revision)
+
+
 def insert_nodes(session: Session, world_id: int, nodes: Iterable[Node]) -> None:
     """Insert nodes in one statement (executemany), and log them as created."""
     now = utcnow()

@@ -8,6 +8,8 @@ write left the cache behind. A write claims the world first
 in the database and in this process, changes the cached tree, writes the
 changed rows and commits once. If anything fails after the tree changed, the
 cache entry is dropped: the next request reloads what was committed.
+A read reloads a tree together with its revision, in one statement, and answers
+the revision its tree is at: never one revision's number with the next one's nodes.
 """
 
 from __future__ import annotations
@@ -127,10 +129,26 @@ class TreeCache:
             return self._locks.setdefault(world_id, threading.RLock())
 
     def fresh(self, session: Session, world_id: int, revision: int) -> WorldTree:
-        """The tree of ``world_id`` at ``revision``, reloaded if the cache is behind."""
+        """The tree of ``world_id`` at ``revision``, reloaded if the cache is behind.
+
+        For a write, which holds the world's row: nothing can commit meanwhile.
+        """
         tree = self._trees.get(world_id)
         if tree is None or tree.revision != revision:
             tree = repo.load_tree(session, (world_id, revision))
+            self._trees[world_id] = tree
+        return tree
+
+    def at_least(self, session: Session, world_id: int, revision: int) -> WorldTree:
+        """A committed tree of ``world_id`` at ``revision`` or later, for a read.
+
+        A cached tree newer than ``revision`` was committed while the read waited for
+        the world's lock: it is served as it is. A tree behind it is reloaded together
+        with its revision, in one statement (whatever was committed since the check).
+        """
+        tree = self._trees.get(world_id)
+        if tree is None or tree.revision < revision:
+            tree = repo.load_current_tree(session, world_id)
             self._trees[world_id] = tree
         return tree
 
@@ -160,9 +178,10 @@ def reading(
         session.rollback()
         raise WorldBusyError(world_name)
     try:
-        tree = cache.fresh(session, world_id, revision)
-        cache.mark_verified(world_name, world_id, token)
-        yield WorldView(world_id, tree, revision)
+        tree = cache.at_least(session, world_id, revision)
+        if tree.revision == revision:  # else it is newer than the token says
+            cache.mark_verified(world_name, world_id, token)
+        yield WorldView(world_id, tree, tree.revision)
     finally:
         lock.release()
     session.rollback()  # end the read transaction; nothing was written

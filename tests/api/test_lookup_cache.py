@@ -5,6 +5,7 @@ from __future__ import annotations
 from fastapi.testclient import TestClient
 
 from api.main import create_app
+from api.persistence import repository
 from api.services import nodes as service
 from tests.conftest import POSTGRES, sqlite_only
 
@@ -71,6 +72,35 @@ def test_a_write_by_another_app_is_seen_by_every_read(settings):
         assert after == {k: read(two) for k, read in reads.items()}
         if POSTGRES:  # no probe: the cache is never trusted without a query
             assert service.lookup_pose_cached(one.app.state.tree_cache, "cell", "c", "a") is None
+
+
+def test_a_read_answers_one_revision_while_another_process_commits(settings, monkeypatch):
+    """The revision a read answers is the one its tree is at, even when another process
+    commits between the read's revision check and its reload of the tree."""
+    with TestClient(create_app(settings)) as one, TestClient(create_app(settings)) as two:
+        seed(one)
+        one.get("/api/v1/worlds/cell/tree")  # one's cache at this revision
+        two.put("/api/v1/worlds/cell/nodes/a/pose", json=MOVE).raise_for_status()
+        before = two.get("/api/v1/worlds/cell/tree").json()  # one's cache is behind it
+        check_revision = repository.world_revision
+        raced = []
+
+        def commit_in_between(session, name):
+            found = check_revision(session, name)
+            if not raced:
+                raced.append(True)
+                moved = {"pose": {"position": [4.0, 5.0, 6.0], "quaternion": [0, 0, 0, 1]}}
+                two.put("/api/v1/worlds/cell/nodes/b/pose", json=moved).raise_for_status()
+            return found
+
+        monkeypatch.setattr(repository, "world_revision", commit_in_between)
+        answer = one.get("/api/v1/worlds/cell/tree").json()
+        monkeypatch.undo()
+        assert raced
+        after = two.get("/api/v1/worlds/cell/tree").json()
+        assert after["revision"] == before["revision"] + 1
+        assert answer in (before, after)  # not the old revision with the new poses
+        assert one.get("/api/v1/worlds/cell/tree").json() == after
 
 
 def test_errors_fall_through_to_problem_details(client):
