@@ -59,7 +59,8 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app.state.sessionmaker = db.make_sessionmaker(engine)
     app.state.tree_cache = TreeCache(probe)
     if settings.seed_demo:
-        with app.state.sessionmaker() as session:
+        # Under the startup lock: of processes starting at once, one creates the demo.
+        with db.startup_lock(settings.database_url), app.state.sessionmaker() as session:
             demo.seed_if_empty(session, app.state.tree_cache)
     errors.install(app)
     routers = [health.router, worlds.router, nodes.router, nodes.lookups, devices.router]

@@ -2,20 +2,26 @@
 
 SQLite runs with foreign keys on, the WAL journal and a busy timeout, so
 readers never block the writer and a second writer waits instead of failing.
-The schema is Alembic's: :func:`upgrade` brings a database to the head revision.
+The schema is Alembic's: :func:`upgrade` brings a database to the head revision,
+one process at a time (:func:`startup_lock`).
 """
 
 from __future__ import annotations
 
+import fcntl
+import os
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
 import pydantic_core
 from alembic import command
 from alembic.config import Config
-from sqlalchemy import Engine, create_engine, event
+from sqlalchemy import Engine, create_engine, event, text
 from sqlalchemy.engine import make_url
 from sqlalchemy.orm import Session, sessionmaker
+from sqlalchemy.pool import NullPool
 
 MIGRATIONS = Path(__file__).resolve().parents[2] / "migrations"
 
@@ -72,14 +78,62 @@ def alembic_config(url: str) -> Config:
     return config
 
 
+STARTUP_LOCK = 0x72776F726C64
+"""The PostgreSQL advisory lock key of :func:`startup_lock` ("rworld" in ASCII)."""
+
+
+@contextmanager
+def startup_lock(url: str, blocking: bool = True) -> Iterator[bool]:
+    """Held by one process at a time while it migrates the database or seeds it.
+
+    Two processes starting at once on a new database would both create the tables
+    (or both the demo cell): a migration and a seeding take several transactions, which
+    the database's own locks do not hold together. PostgreSQL: a session advisory lock
+    on a connection of its own. A SQLite file: an exclusive ``flock`` of its folder
+    (never of the file itself, whose POSIX locks are SQLite's). Other databases: none.
+
+    Yields whether the lock is held: always with ``blocking``; without, False when
+    another holder has it (nothing waits).
+    """
+    parsed = make_url(url)
+    if parsed.get_backend_name() == "postgresql":
+        engine = create_engine(url, poolclass=NullPool)
+        try:
+            with engine.connect() as conn:
+                function = "pg_advisory_lock" if blocking else "pg_try_advisory_lock"
+                held = conn.execute(text(f"SELECT {function}(:key)"), {"key": STARTUP_LOCK})
+                got = blocking or bool(held.scalar())
+                conn.commit()
+                yield got  # closing the connection (NullPool) releases the lock
+        finally:
+            engine.dispose()
+    elif is_sqlite(url) and parsed.database and parsed.database != ":memory:":
+        folder = Path(parsed.database).expanduser().resolve().parent
+        folder.mkdir(parents=True, exist_ok=True)
+        fd = os.open(folder, os.O_RDONLY)
+        try:
+            try:
+                fcntl.flock(fd, fcntl.LOCK_EX if blocking else fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except BlockingIOError:
+                yield False
+                return
+            yield True
+        finally:
+            os.close(fd)  # releases the flock
+    else:
+        yield True
+
+
 def upgrade(url: str, revision: str = "head") -> None:
-    """Create or migrate the database at ``url`` to ``revision``."""
+    """Create or migrate the database at ``url`` to ``revision`` (one process at a time)."""
     make_engine(url).dispose()  # creates the SQLite file's folder and sets WAL once
-    command.upgrade(alembic_config(url), revision)
+    with startup_lock(url):
+        command.upgrade(alembic_config(url), revision)
 
 
 def downgrade(url: str, revision: str = "base") -> None:
-    command.downgrade(alembic_config(url), revision)
+    with startup_lock(url):
+        command.downgrade(alembic_config(url), revision)
 
 
 def check(url: str) -> None:

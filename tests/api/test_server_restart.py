@@ -1,6 +1,10 @@
-"""A real ``rworld serve``: write a world, stop, start again, every pose is unchanged."""
+"""A real ``rworld serve``: write a world, stop, start again, every pose is unchanged;
+two started at once on a new database."""
 
 from __future__ import annotations
+
+from concurrent.futures import ThreadPoolExecutor
+from contextlib import ExitStack
 
 import httpx2 as httpx
 import numpy as np
@@ -69,3 +73,22 @@ def test_a_first_run_serves_the_demo_cell_once(db_url: str):
     with running_server(db_url, demo=True) as base, httpx.Client(base_url=base) as http:
         # Not an empty database any more: nothing is re-created.
         assert http.get("/api/v1/worlds/demo").json()["node_count"] == 7
+
+
+def test_two_processes_started_at_once_on_a_new_database_migrate_and_seed_it_once(db_url: str):
+    """Both migrate the database and look for worlds as they start: one migrates and
+    creates the demo cell, the other waits for it and finds them done."""
+    servers = [running_server(db_url, demo=True) for _ in range(2)]
+    with ExitStack() as stack:
+        with ThreadPoolExecutor(2) as pool:
+            starting = [pool.submit(server.__enter__) for server in servers]
+        for server, started in zip(servers, starting, strict=True):
+            if started.exception() is None:
+                stack.push(server.__exit__)  # stopped on the way out, whatever happens
+        bases = [started.result() for started in starting]
+        for base in bases:
+            with httpx.Client(base_url=base, timeout=30) as http:
+                worlds = http.get("/api/v1/worlds").json()["worlds"]
+                assert [(w["name"], w["node_count"]) for w in worlds] == [("demo", 8)]
+                features = http.get("/api/v1/worlds/demo/nodes/fixture/features").json()
+                assert len(features) == 4

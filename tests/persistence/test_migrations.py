@@ -56,6 +56,16 @@ def current(url: str) -> str | None:
         engine.dispose()
 
 
+def test_the_startup_lock_has_one_holder_at_a_time(db_url: str):
+    db.upgrade(db_url)  # creates the SQLite file's folder; takes and releases the lock
+    with db.startup_lock(db_url) as held:
+        assert held
+        with db.startup_lock(db_url, blocking=False) as also:
+            assert not also  # another process (another connection, another descriptor)
+    with db.startup_lock(db_url, blocking=False) as again:
+        assert again
+
+
 def test_models_and_migrations_agree(db_url: str):
     url = db_url
     db.upgrade(url)
