@@ -153,7 +153,7 @@ def test_writers_split_over_two_processes_lose_no_acknowledged_update(pair):
     # One HTTP client per thread; threads 0, 2, 4, ... through A, the others through B.
     bases = [str(a.base_url), str(b.base_url)]
     clients = [httpx.Client(base_url=bases[t % 2], timeout=60) for t in range(threads)]
-    start = threading.Barrier(threads)
+    start = threading.Barrier(threads, timeout=120)  # a thread that failed early frees the rest
     try:
         with ThreadPoolExecutor(threads) as pool:
             futures = [pool.submit(writer, clients[t], t, start) for t in range(threads)]
