@@ -162,7 +162,7 @@ def test_writers_split_over_two_processes_lose_no_acknowledged_update(pair):
         for c in clients:
             c.close()
 
-    shared = sorted(w for r in results for w in r.shared)
+    shared = sorted((w for r in results for w in r.shared), key=lambda w: w[:2])
     assert shared, "no write of the shared node succeeded"
     assert sum(r.refused for r in results) + len(shared) == threads * ROUNDS
     # Every acknowledged write made its own revision, and refused ones made none.
