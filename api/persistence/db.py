@@ -8,8 +8,8 @@ one process at a time (:func:`startup_lock`).
 
 from __future__ import annotations
 
-import fcntl
 import os
+import sys
 from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
@@ -90,7 +90,8 @@ def startup_lock(url: str, blocking: bool = True) -> Iterator[bool]:
     (or both the demo cell): a migration and a seeding take several transactions, which
     the database's own locks do not hold together. PostgreSQL: a session advisory lock
     on a connection of its own. A SQLite file: an exclusive ``flock`` of its folder
-    (never of the file itself, whose POSIX locks are SQLite's). Other databases: none.
+    (never of the file itself, whose POSIX locks are SQLite's; not on Windows). Other
+    databases: none.
 
     Yields whether the lock is held: always with ``blocking``; without, False when
     another holder has it (nothing waits).
@@ -108,6 +109,11 @@ def startup_lock(url: str, blocking: bool = True) -> Iterator[bool]:
         finally:
             engine.dispose()
     elif is_sqlite(url) and parsed.database and parsed.database != ":memory:":
+        if sys.platform == "win32":  # no flock: processes there must not start at once
+            yield True
+            return
+        import fcntl
+
         folder = Path(parsed.database).expanduser().resolve().parent
         folder.mkdir(parents=True, exist_ok=True)
         fd = os.open(folder, os.O_RDONLY)
