@@ -70,6 +70,18 @@ def make_sessionmaker(engine: Engine) -> sessionmaker[Session]:
     return sessionmaker(engine, expire_on_commit=False)
 
 
+@contextmanager
+def one_session(url: str) -> Iterator[Session]:
+    """A session on ``url`` for a one-off job (a command, a test's setup); its engine
+    is disposed afterwards, so no connection outlives it."""
+    engine = make_engine(url)
+    try:
+        with make_sessionmaker(engine)() as session:
+            yield session
+    finally:
+        engine.dispose()
+
+
 def alembic_config(url: str) -> Config:
     """An Alembic configuration for ``url`` that needs no ini file."""
     config = Config()

@@ -4,9 +4,10 @@ from __future__ import annotations
 
 from typing import Annotated, Any
 
-from fastapi import APIRouter, Query, Response, status
+from fastapi import APIRouter, Query, Request, Response, status
 
-from api.deps import CacheDep, IfMatch, SessionDep
+from api.auth import Role, allow, requester
+from api.deps import REVISION_HEADER, CacheDep, FeatureIfMatch, IfMatch, SessionDep
 from api.routers.nodes import ERRORS
 from api.schemas.calibration import (
     CalibrateRequest,
@@ -17,7 +18,7 @@ from api.schemas.calibration import (
     RevertRequest,
 )
 from api.services import calibration as service
-from api.services.nodes import Precondition
+from api.services.nodes import Precondition, etag
 from rworld.geometry.transforms import stack_points
 
 router = APIRouter(prefix="/worlds/{world}", tags=["calibration"])
@@ -28,6 +29,7 @@ router = APIRouter(prefix="/worlds/{world}", tags=["calibration"])
     status_code=status.HTTP_201_CREATED,
     responses=ERRORS,
     summary="Add a feature to a node (nominal geometry in the node's frame)",
+    dependencies=allow(Role.engineer),
 )
 def create_feature(
     world: str,
@@ -41,33 +43,73 @@ def create_feature(
         session, cache, world, name, body.name, body.kind, body.nominal, body.tolerance
     )
     response.headers["Location"] = f"/api/v1/worlds/{world}/features/{body.name}"
+    response.headers["ETag"] = etag(out["etag"])
     return out
 
 
-@router.get("/nodes/{name}/features", responses=ERRORS, summary="A node's features")
+@router.get(
+    "/nodes/{name}/features",
+    responses=ERRORS,
+    summary="A node's features",
+    dependencies=allow(Role.reader),
+)
 def node_features(world: str, name: str, session: SessionDep, cache: CacheDep) -> list[Any]:
     return service.list_features(session, cache, world, name)
 
 
-@router.get("/features", responses=ERRORS, summary="Every feature of the world")
+@router.get(
+    "/features",
+    responses=ERRORS,
+    summary="Every feature of the world",
+    dependencies=allow(Role.reader),
+)
 def features(world: str, session: SessionDep, cache: CacheDep) -> list[Any]:
     return service.list_features(session, cache, world, None)
 
 
-@router.get("/features/{feature}", responses=ERRORS, summary="A feature and its latest measurement")
-def get_feature(world: str, feature: str, session: SessionDep, cache: CacheDep) -> dict[str, Any]:
-    return service.get_feature(session, cache, world, feature)
+@router.get(
+    "/features/{feature}",
+    responses=ERRORS,
+    summary="A feature and its latest measurement; its ETag changes with every measurement",
+    dependencies=allow(Role.reader),
+)
+def get_feature(
+    world: str, feature: str, session: SessionDep, cache: CacheDep, response: Response
+) -> dict[str, Any]:
+    out = service.get_feature(session, cache, world, feature)
+    response.headers["ETag"] = etag(out["etag"])
+    return out
 
 
 @router.delete(
     "/features/{feature}",
     status_code=status.HTTP_204_NO_CONTENT,
-    responses=ERRORS,
-    summary="Delete a feature and its measurements",
+    responses={
+        **ERRORS,
+        204: {
+            "description": "Deleted",
+            "headers": {
+                REVISION_HEADER: {
+                    "description": "The world revision the delete made",
+                    "schema": {"type": "integer"},
+                }
+            },
+        },
+    },
+    summary="Delete a feature and its measurements (If-Match: its ETag; stale once measured)",
+    dependencies=allow(Role.engineer),
 )
-def delete_feature(world: str, feature: str, session: SessionDep, cache: CacheDep) -> Response:
-    service.delete_feature(session, cache, world, feature)
-    return Response(status_code=status.HTTP_204_NO_CONTENT)
+def delete_feature(
+    world: str,
+    feature: str,
+    session: SessionDep,
+    cache: CacheDep,
+    if_match: FeatureIfMatch = None,
+) -> Response:
+    revision = service.delete_feature(session, cache, world, feature, if_match)
+    return Response(
+        status_code=status.HTTP_204_NO_CONTENT, headers={REVISION_HEADER: str(revision)}
+    )
 
 
 @router.post(
@@ -75,11 +117,17 @@ def delete_feature(world: str, feature: str, session: SessionDep, cache: CacheDe
     status_code=status.HTTP_201_CREATED,
     responses=ERRORS,
     summary="Measure a feature: probe points in the world frame, fitted and kept",
+    dependencies=allow(Role.operator),
 )
 def add_measurement(
-    world: str, feature: str, body: MeasurementCreate, session: SessionDep, cache: CacheDep
+    world: str,
+    feature: str,
+    body: MeasurementCreate,
+    session: SessionDep,
+    cache: CacheDep,
+    response: Response,
 ) -> dict[str, Any]:
-    return service.add_measurement(
+    out = service.add_measurement(
         session,
         cache,
         world,
@@ -90,10 +138,15 @@ def add_measurement(
         body.outside_point,
         body.last_point_is_outside,
     )
+    response.headers["ETag"] = etag(out["etag"])
+    return out
 
 
 @router.get(
-    "/features/{feature}/measurements", responses=ERRORS, summary="A feature's measurements"
+    "/features/{feature}/measurements",
+    responses=ERRORS,
+    summary="A feature's measurements",
+    dependencies=allow(Role.reader),
 )
 def measurements(
     world: str,
@@ -110,6 +163,7 @@ def measurements(
     "/nodes/{name}/calibrate",
     responses=ERRORS,
     summary="A node's frame from its features' latest measurements (C1/C2); apply to correct",
+    dependencies=allow(Role.engineer),
 )
 def calibrate(
     world: str,
@@ -117,9 +171,11 @@ def calibrate(
     body: CalibrateRequest,
     session: SessionDep,
     cache: CacheDep,
+    request: Request,
+    response: Response,
     if_match: IfMatch = None,
 ) -> dict[str, Any]:
-    return service.calibrate(
+    out = service.calibrate(
         session,
         cache,
         world,
@@ -129,12 +185,19 @@ def calibrate(
         body.method,
         body.apply,
         body.accept_flagged,
-        body.requested_by,
+        requester(request, body.requested_by),
         Precondition(if_match),
     )
+    response.headers["ETag"] = etag(out["version"])
+    return out
 
 
-@router.get("/nodes/{name}/calibrations", responses=ERRORS, summary="A node's calibration history")
+@router.get(
+    "/nodes/{name}/calibrations",
+    responses=ERRORS,
+    summary="A node's calibration history",
+    dependencies=allow(Role.reader),
+)
 def calibrations(world: str, name: str, session: SessionDep, cache: CacheDep) -> list[Any]:
     return service.history(session, cache, world, name)
 
@@ -143,6 +206,7 @@ def calibrations(world: str, name: str, session: SessionDep, cache: CacheDep) ->
     "/nodes/{name}/revert",
     responses=ERRORS,
     summary="Put a node back at its nominal pose or an earlier calibration",
+    dependencies=allow(Role.engineer),
 )
 def revert(
     world: str,
@@ -150,17 +214,28 @@ def revert(
     body: RevertRequest,
     session: SessionDep,
     cache: CacheDep,
+    request: Request,
+    response: Response,
     if_match: IfMatch = None,
 ) -> dict[str, Any]:
-    return service.revert(
-        session, cache, world, name, body.to, body.requested_by, Precondition(if_match)
+    out = service.revert(
+        session,
+        cache,
+        world,
+        name,
+        body.to,
+        requester(request, body.requested_by),
+        Precondition(if_match),
     )
+    response.headers["ETag"] = etag(out["version"])
+    return out
 
 
 @router.post(
     "/nodes/{name}/condition",
     responses=ERRORS,
     summary="Move an auxiliary frame by the smallest motion meeting a condition (C3-C13)",
+    dependencies=allow(Role.engineer),
 )
 def condition(
     world: str,
@@ -168,9 +243,10 @@ def condition(
     body: ConditionRequest,
     session: SessionDep,
     cache: CacheDep,
+    response: Response,
     if_match: IfMatch = None,
 ) -> dict[str, Any]:
-    return service.condition(
+    out = service.condition(
         session,
         cache,
         world,
@@ -181,12 +257,15 @@ def condition(
         body.source,
         Precondition(if_match),
     )
+    response.headers["ETag"] = etag(out["version"])
+    return out
 
 
 @router.post(
     "/nodes/{name}/locate",
     responses=ERRORS,
     summary="Locate a node from contacts on its features (document 000): preview or apply",
+    dependencies=allow(Role.engineer),
 )
 def locate(
     world: str,
@@ -194,10 +273,12 @@ def locate(
     body: LocateRequest,
     session: SessionDep,
     cache: CacheDep,
+    request: Request,
+    response: Response,
     if_match: IfMatch = None,
 ) -> dict[str, Any]:
     problem = body.model_dump(exclude_none=True, exclude={"resting_on", "apply", "requested_by"})
-    return service.locate(
+    out = service.locate(
         session,
         cache,
         world,
@@ -205,6 +286,8 @@ def locate(
         problem,
         body.resting_on,
         body.apply,
-        body.requested_by,
+        requester(request, body.requested_by),
         Precondition(if_match),
     )
+    response.headers["ETag"] = etag(out["version"])
+    return out
