@@ -133,10 +133,6 @@ class TreeCache:
         with self._guard:
             return self._locks.setdefault(world_id, threading.RLock())
 
-    def cached_revision(self, world_id: int) -> int | None:
-        tree = self._trees.get(world_id)
-        return None if tree is None else tree.revision
-
     def fresh(self, session: Session, world_id: int, revision: int) -> WorldTree:
         """The tree of ``world_id`` at ``revision``, reloaded if the cache is behind.
 
