@@ -143,10 +143,38 @@ _NODE_COLUMNS = (
 
 
 def load_tree(session: Session, world: WorldRecord | tuple[int, int]) -> WorldTree:
-    """The whole tree of a world at its stored revision."""
+    """The whole tree of a world at its stored revision.
+
+    Rows come in creation order (their ids): the tree keeps nodes and children in that
+    order, so every process (and every reload) answers the same order.
+    """
     world_id, revision = (world.id, world.revision) if isinstance(world, WorldRecord) else world
-    rows = session.execute(select(*_NODE_COLUMNS).where(NodeRow.world_id == world_id)).mappings()
+    rows = session.execute(
+        select(*_NODE_COLUMNS).where(NodeRow.world_id == world_id).order_by(NodeRow.id)
+    ).mappings()
     return WorldTree((node_from_values(r) for r in rows), revision=revision)
+
+
+def load_current_tree(session: Session, world_id: int) -> WorldTree:
+    """The whole tree of a world at the revision it is stored at now, both read in one
+    statement: a commit between two statements cannot pair a revision with the nodes of
+    the next one (SQLite reads each statement alone, PostgreSQL reads committed data)."""
+    rows = session.execute(
+        select(_WORLD_TABLE.c.revision, *_NODE_COLUMNS)
+        .select_from(_WORLD_TABLE)
+        .outerjoin(NodeRow, NodeRow.world_id == _WORLD_TABLE.c.id)
+        .where(_WORLD_TABLE.c.id == world_id)
+        .order_by(NodeRow.id)
+    ).mappings()
+    nodes = []
+    revision = None
+    for row in rows:
+        revision = row["revision"]
+        if row["name"] is not None:  # the outer join's one row of a world without nodes
+            nodes.append(node_from_values(row))
+    if revision is None:
+        raise NotFoundError("the world was deleted while it was being read; it no longer exists")
+    return WorldTree(nodes, revision=revision)
 
 
 def insert_nodes(session: Session, world_id: int, nodes: Iterable[Node]) -> None:

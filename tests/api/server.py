@@ -29,6 +29,8 @@ class ServerProcess:
     """One ``rworld serve`` on 127.0.0.1:``port`` over ``db_url``, started on demand.
 
     The demo cell is left out unless ``demo``: tests start from an empty database.
+    While ``RWORLD_TEST_POSTGRES_URL`` is set, the tests run on PostgreSQL: a SQLite
+    ``db_url`` is refused (take it from the ``db_url`` fixture).
     """
 
     def __init__(
@@ -39,6 +41,8 @@ class ServerProcess:
         env: dict[str, str] | None = None,
         demo: bool = False,
     ) -> None:
+        if os.environ.get("RWORLD_TEST_POSTGRES_URL") and db_url.startswith("sqlite"):
+            raise AssertionError(f"a SQLite database ({db_url}) in a PostgreSQL test run")
         self.db_url = db_url
         self.port = port or free_port()
         self.timeout = timeout

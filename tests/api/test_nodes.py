@@ -1,10 +1,13 @@
-"""The world-model API against a real SQLite file: happy paths and one test per error class."""
+"""The world-model API against a fresh database (a SQLite file, or PostgreSQL): happy paths
+and one test per error class."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
+
+from tests.conftest import postgres_only, sqlite_only
 
 IDENTITY = {"matrix": np.eye(4).tolist()}
 
@@ -391,6 +394,7 @@ def test_every_node_write_answers_its_revision_and_new_etag(client, cell):
     assert revisions == sorted(revisions) and len(set(revisions)) == 4
 
 
+@sqlite_only("holds SQLite's write lock from another connection past the busy timeout")
 def test_a_database_locked_past_the_busy_timeout_is_a_503_that_changes_nothing(tmp_path):
     import sqlite3
 
@@ -417,6 +421,40 @@ def test_a_database_locked_past_the_busy_timeout_is_a_503_that_changes_nothing(t
         assert snapshot(client, "/api/v1/worlds/cell") == before
         moved = client.put("/api/v1/worlds/cell/nodes/a/pose", json={"pose": at(4, 5, 6)})
         assert moved.status_code == 200
+
+
+@postgres_only
+def test_a_world_row_locked_past_the_lock_timeout_is_a_503_that_changes_nothing(db_url):
+    """PostgreSQL's counterpart: another connection holds the world's row; with the
+    database's lock_timeout the write gives up (55P03), a 503 the client may retry."""
+    from fastapi.testclient import TestClient
+    from sqlalchemy import create_engine, text
+    from sqlalchemy.engine import make_url
+
+    from api.main import create_app
+    from api.settings import Settings
+
+    name = make_url(db_url).database
+    admin = create_engine(db_url, isolation_level="AUTOCOMMIT")
+    try:
+        with admin.connect() as conn:
+            conn.execute(text(f"ALTER DATABASE \"{name}\" SET lock_timeout = '50ms'"))
+        with TestClient(create_app(Settings(database_url=db_url))) as client:
+            assert client.post("/api/v1/worlds", json={"name": "cell"}).status_code == 201
+            make(client, "/api/v1/worlds/cell", "a", pose=at(1, 2, 3))
+            before = snapshot(client, "/api/v1/worlds/cell")
+            with admin.connect() as holder:
+                holder.execute(text("BEGIN"))
+                holder.execute(text("SELECT id FROM world WHERE name = 'cell' FOR UPDATE"))
+                r = client.put("/api/v1/worlds/cell/nodes/a/pose", json={"pose": at(4, 5, 6)})
+                assert_problem(r, 503, "database_busy")
+                assert r.headers["retry-after"] == "1"
+                holder.execute(text("ROLLBACK"))
+            assert snapshot(client, "/api/v1/worlds/cell") == before
+            moved = client.put("/api/v1/worlds/cell/nodes/a/pose", json={"pose": at(4, 5, 6)})
+            assert moved.status_code == 200
+    finally:
+        admin.dispose()
 
 
 def test_a_write_answers_the_state_it_made_when_another_write_follows_at_once(

@@ -1,8 +1,10 @@
-"""A real ``rworld serve``: write a world, stop, start again, every pose is unchanged."""
+"""A real ``rworld serve``: write a world, stop, start again, every pose is unchanged;
+two started at once on a new database."""
 
 from __future__ import annotations
 
-from pathlib import Path
+from concurrent.futures import ThreadPoolExecutor
+from contextlib import ExitStack
 
 import httpx2 as httpx
 import numpy as np
@@ -14,8 +16,7 @@ from tests.api.server import running_server
 pytestmark = pytest.mark.server
 
 
-def test_poses_survive_a_restart(tmp_path: Path):
-    db_url = f"sqlite:///{tmp_path / 'cell.db'}"
+def test_poses_survive_a_restart(db_url: str):
     rng = np.random.default_rng(11)
     nodes = []
     for i in range(60):
@@ -47,7 +48,6 @@ def test_poses_survive_a_restart(tmp_path: Path):
             for n in nodes
         }
         tree_before = http.get("/api/v1/worlds/cell/tree").json()
-    assert Path(tmp_path / "cell.db").exists()
     with running_server(db_url) as base, httpx.Client(base_url=base) as http:
         after = {
             name: http.get(f"/api/v1/worlds/cell/poses/{name}").json()["pose"] for name in before
@@ -56,8 +56,7 @@ def test_poses_survive_a_restart(tmp_path: Path):
         assert http.get("/api/v1/worlds/cell/tree").json() == tree_before
 
 
-def test_a_first_run_serves_the_demo_cell_once(tmp_path: Path):
-    db_url = f"sqlite:///{tmp_path / 'demo.db'}"
+def test_a_first_run_serves_the_demo_cell_once(db_url: str):
     with running_server(db_url, demo=True) as base, httpx.Client(base_url=base) as http:
         worlds = http.get("/api/v1/worlds").json()["worlds"]
         assert [w["name"] for w in worlds] == ["demo"] and worlds[0]["node_count"] == 8
@@ -74,3 +73,22 @@ def test_a_first_run_serves_the_demo_cell_once(tmp_path: Path):
     with running_server(db_url, demo=True) as base, httpx.Client(base_url=base) as http:
         # Not an empty database any more: nothing is re-created.
         assert http.get("/api/v1/worlds/demo").json()["node_count"] == 7
+
+
+def test_two_processes_started_at_once_on_a_new_database_migrate_and_seed_it_once(db_url: str):
+    """Both migrate the database and look for worlds as they start: one migrates and
+    creates the demo cell, the other waits for it and finds them done."""
+    servers = [running_server(db_url, demo=True) for _ in range(2)]
+    with ExitStack() as stack:
+        with ThreadPoolExecutor(2) as pool:
+            starting = [pool.submit(server.__enter__) for server in servers]
+        for server, started in zip(servers, starting, strict=True):
+            if started.exception() is None:
+                stack.push(server.__exit__)  # stopped on the way out, whatever happens
+        bases = [started.result() for started in starting]
+        for base in bases:
+            with httpx.Client(base_url=base, timeout=30) as http:
+                worlds = http.get("/api/v1/worlds").json()["worlds"]
+                assert [(w["name"], w["node_count"]) for w in worlds] == [("demo", 8)]
+                features = http.get("/api/v1/worlds/demo/nodes/fixture/features").json()
+                assert len(features) == 4

@@ -42,6 +42,7 @@ from api.settings import Settings
 from rworld.cells import Cell, apply_plan, current_features, current_nodes, load_cell, plan
 from rworld.client import Client
 from tests.api.server import running_server
+from tests.conftest import fresh_database
 from tests.fuzz.conftest import CASES, STATUSES
 
 pytestmark = pytest.mark.server
@@ -102,14 +103,15 @@ def known_values() -> dict[str, dict[str, list[Any]]]:
 
 @pytest.fixture(scope="module")
 def server(tmp_path_factory: pytest.TempPathFactory) -> Iterator[str]:
-    db_url = f"sqlite:///{tmp_path_factory.mktemp('fuzz') / 'rworld.db'}"
-    db.upgrade(db_url)
-    TOKEN["db"] = db_url
-    new_admin_token()
-    # Token mode: the schema's Bearer scheme holds, a request without it is a 401.
-    with running_server(db_url, demo=True, env={"RWORLD_AUTH": "tokens"}) as base:
-        restore(base)
-        yield base
+    # A SQLite file, or a fresh PostgreSQL database with RWORLD_TEST_POSTGRES_URL.
+    with fresh_database(tmp_path_factory.mktemp("fuzz") / "rworld.db") as db_url:
+        db.upgrade(db_url)
+        TOKEN["db"] = db_url
+        new_admin_token()
+        # Token mode: the schema's Bearer scheme holds, a request without it is a 401.
+        with running_server(db_url, demo=True, env={"RWORLD_AUTH": "tokens"}) as base:
+            restore(base)
+            yield base
 
 
 def openapi_document() -> dict[str, Any]:
