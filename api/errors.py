@@ -11,7 +11,7 @@ from fastapi import FastAPI, Request
 from fastapi.encoders import jsonable_encoder
 from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse
-from sqlalchemy.exc import IntegrityError, OperationalError
+from sqlalchemy.exc import DataError, IntegrityError, OperationalError
 from starlette.exceptions import HTTPException as StarletteHTTPException
 
 from api.schemas.common import Problem
@@ -146,6 +146,20 @@ async def on_integrity_error(request: Request, exc: Exception) -> JSONResponse:
     )
 
 
+async def on_data_error(request: Request, exc: Exception) -> JSONResponse:
+    """A value the database cannot store or compare (a number beyond its column): the
+    request's fault, so a 422; the check belongs before the database, hence the warning."""
+    assert isinstance(exc, DataError)
+    log.warning("database refused a value on %s: %s", request.url.path, exc.orig)
+    return problem(
+        422,
+        "Invalid input",
+        f"a value does not fit the database ({exc.orig}); ids and counts are 32-bit integers",
+        "invalid_input",
+        request.url.path,
+    )
+
+
 def is_busy(exc: OperationalError) -> bool:
     """The database could not take the write in time: SQLite's lock held past the busy
     timeout, or PostgreSQL breaking a deadlock or a serialisation conflict."""
@@ -238,5 +252,6 @@ def install(app: FastAPI) -> None:
     app.add_exception_handler(RequestValidationError, on_validation_error)
     app.add_exception_handler(StarletteHTTPException, on_http_error)
     app.add_exception_handler(IntegrityError, on_integrity_error)
+    app.add_exception_handler(DataError, on_data_error)
     app.add_exception_handler(OperationalError, on_operational_error)
     app.add_exception_handler(Exception, on_unexpected_error)

@@ -11,7 +11,7 @@ import numpy as np
 from sqlalchemy import delete, desc, insert, select
 from sqlalchemy.orm import Session
 
-from api.persistence.db import SQL_INT_MAX
+from api.persistence.db import ID_MAX, SQL_INT_MAX
 from api.persistence.tables import CalibrationRow, FeatureRow, MeasurementRow, utcnow
 from rworld.errors import DuplicateNameError, NotFoundError
 
@@ -186,7 +186,7 @@ def calibrations(session: Session, world_id: int, node: str) -> Sequence[Any]:
 
 
 def calibration(session: Session, world_id: int, node: str, record_id: int) -> CalibrationRow:
-    if not 0 < record_id <= SQL_INT_MAX:  # no such id, and SQLite could not even bind it
+    if not 0 < record_id <= ID_MAX:  # no such id, and the database could not even bind it
         raise NotFoundError(f"no calibration record {record_id} of {node!r}")
     row = session.execute(
         select(CalibrationRow).where(

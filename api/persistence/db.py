@@ -23,8 +23,10 @@ from sqlalchemy.engine import make_url
 from sqlalchemy.orm import Session, sessionmaker
 from sqlalchemy.pool import NullPool
 
-#: The largest integer SQLite and PostgreSQL's BIGINT can bind; a larger one is no id.
+#: The largest integer SQLite and PostgreSQL's BIGINT can bind (e.g. as a LIMIT).
 SQL_INT_MAX = 2**63 - 1
+#: The largest id: ids are INTEGER columns, 32 bits on PostgreSQL; a larger one is no id.
+ID_MAX = 2**31 - 1
 MIGRATIONS = Path(__file__).resolve().parents[2] / "migrations"
 
 

@@ -14,6 +14,7 @@ from typing import Any
 from sqlalchemy import select
 from sqlalchemy.orm import Session
 
+from api.persistence.db import ID_MAX
 from api.persistence.tables import TokenRow, utcnow
 from api.services.worlds import as_utc
 from rworld.errors import InputError, NotFoundError
@@ -71,7 +72,7 @@ def list_tokens(session: Session, include_revoked: bool = False) -> list[dict[st
 
 def revoke_token(session: Session, token_id: int) -> dict[str, Any]:
     """Revoke one token (revoking a revoked one again changes nothing)."""
-    row = session.get(TokenRow, token_id)
+    row = session.get(TokenRow, token_id) if 0 < token_id <= ID_MAX else None
     if row is None:
         raise NotFoundError(f"no token with id {token_id}; `rworld token list` shows them")
     if row.revoked_at is None:

@@ -466,6 +466,9 @@ def test_bad_token_requests_are_422_and_unknown_ids_404(secured):
     )
     assert_problem(admin.post("/api/v1/tokens", json={"role": "reader"}), 422, "validation_error")
     assert_problem(admin.delete("/api/v1/tokens/999"), 404, "not_found")
+    # Beyond a 32-bit id (PostgreSQL's INTEGER): no such token, not a database error.
+    assert_problem(admin.delete(f"/api/v1/tokens/{2**40}"), 404, "not_found")
+    assert_problem(admin.post(f"{W}/nodes/block/revert", json={"to": 2**40}), 404, "not_found")
 
 
 def test_cors_is_closed_unless_configured(db_url):
