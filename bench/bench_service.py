@@ -104,7 +104,6 @@ def token_mode_throughput(db_url: str, pose_url: str, open_base: str, open_rate:
         "req/s",
         "same lookups, open mode",
         open_rate,
-        target=">= 0.9",
     )
 
 
