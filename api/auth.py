@@ -12,7 +12,6 @@ which answers pose lookups before routing, needs no role check of its own.
 
 from __future__ import annotations
 
-import json
 import time
 from collections.abc import Iterable
 from dataclasses import dataclass
@@ -27,7 +26,7 @@ from sqlalchemy.orm import Session, sessionmaker
 from starlette.concurrency import run_in_threadpool
 from starlette.types import ASGIApp, Receive, Scope, Send
 
-from api.errors import PROBLEM_JSON, TYPE_BASE, WWW_AUTHENTICATE
+from api.errors import WWW_AUTHENTICATE, send_problem
 from api.schemas.common import Problem
 from api.services import tokens
 from rworld.errors import AuthenticationError, PermissionDeniedError
@@ -74,7 +73,6 @@ class TokenCache:
         self.ttl = ttl
         self.miss_interval = miss_interval
         self._by_digest: dict[str, Principal] = {}
-        self._live_ids: frozenset[int] = frozenset()
         self._loaded_at = float("-inf")
 
     def reload(self) -> None:
@@ -84,7 +82,6 @@ class TokenCache:
             digest: Principal(token_id, name, Role[role])
             for digest, (token_id, name, role) in live.items()
         }
-        self._live_ids = frozenset(token_id for token_id, _name, _role in live.values())
         self._loaded_at = time.monotonic()
 
     def _age(self) -> float:
@@ -104,7 +101,7 @@ class TokenCache:
         """Whether the token is still live (for long requests such as event streams)."""
         if self._age() > self.ttl:
             await run_in_threadpool(self.reload)
-        return token_id in self._live_ids
+        return any(p.token_id == token_id for p in self._by_digest.values())
 
 
 async def still_authorised(request: Request) -> bool:
@@ -172,29 +169,16 @@ def _is_public(path: str) -> bool:
 
 
 async def _unauthenticated(scope: Scope, send: Send, detail: str, error: str = "") -> None:
-    body = json.dumps(
-        {
-            "type": TYPE_BASE + "unauthenticated",
-            "title": "Authentication required",
-            "status": 401,
-            "detail": detail,
-            "code": "unauthenticated",
-            "instance": scope.get("path"),
-        }
-    ).encode()
     challenge = WWW_AUTHENTICATE + (f', error="{error}"' if error else "")
-    await send(
-        {
-            "type": "http.response.start",
-            "status": 401,
-            "headers": [
-                (b"content-type", PROBLEM_JSON.encode()),
-                (b"content-length", str(len(body)).encode()),
-                (b"www-authenticate", challenge.encode()),
-            ],
-        }
+    await send_problem(
+        send,
+        scope,
+        401,
+        "Authentication required",
+        detail,
+        "unauthenticated",
+        headers=[(b"www-authenticate", challenge.encode())],
     )
-    await send({"type": "http.response.body", "body": body})
 
 
 _bearer = HTTPBearer(

@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import logging
 import uuid
+from collections.abc import Sequence
 from typing import Any
 
 from fastapi import FastAPI, Request
@@ -13,6 +14,7 @@ from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse
 from sqlalchemy.exc import DataError, IntegrityError, OperationalError
 from starlette.exceptions import HTTPException as StarletteHTTPException
+from starlette.types import Scope, Send
 
 from api.schemas.common import Problem
 from rworld.errors import (
@@ -51,10 +53,10 @@ def status_of(error: RworldError) -> int:
     return 400
 
 
-def problem(
+def problem_body(
     status: int, title: str, detail: str, code: str, instance: str | None, **extra: Any
-) -> JSONResponse:
-    body = {
+) -> dict[str, Any]:
+    return {
         "type": TYPE_BASE + code,
         "title": title,
         "status": status,
@@ -63,7 +65,38 @@ def problem(
         "instance": instance,
         **extra,
     }
+
+
+def problem(
+    status: int, title: str, detail: str, code: str, instance: str | None, **extra: Any
+) -> JSONResponse:
+    body = problem_body(status, title, detail, code, instance, **extra)
     return JSONResponse(jsonable_encoder(body), status_code=status, media_type=PROBLEM_JSON)
+
+
+async def send_problem(
+    send: Send,
+    scope: Scope,
+    status: int,
+    title: str,
+    detail: str,
+    code: str,
+    headers: Sequence[tuple[bytes, bytes]] = (),
+) -> None:
+    """Answer a problem from raw ASGI middleware, which sits outside the app's handlers."""
+    body = json.dumps(problem_body(status, title, detail, code, scope.get("path"))).encode()
+    await send(
+        {
+            "type": "http.response.start",
+            "status": status,
+            "headers": [
+                (b"content-type", PROBLEM_JSON.encode()),
+                (b"content-length", str(len(body)).encode()),
+                *headers,
+            ],
+        }
+    )
+    await send({"type": "http.response.body", "body": body})
 
 
 def _extra(error: RworldError) -> dict[str, Any]:

@@ -8,11 +8,10 @@ over the limit, so the problem-details contract could not hold with it.
 
 from __future__ import annotations
 
-import json
-
 from starlette.exceptions import HTTPException as StarletteHTTPException
 from starlette.types import ASGIApp, Message, Receive, Scope, Send
 
+from api.errors import send_problem
 from api.settings import ENV_LIMITS, Settings
 from rworld.errors import LimitExceededError
 
@@ -67,27 +66,9 @@ class BodySizeLimit:
         )
 
     async def _refuse(self, scope: Scope, send: Send) -> None:
-        body = json.dumps(
-            {
-                "type": "https://rworld.dev/problems/payload_too_large",
-                "title": "Payload too large",
-                "status": 413,
-                "detail": self._detail(),
-                "code": "payload_too_large",
-                "instance": scope.get("path"),
-            }
-        ).encode()
-        await send(
-            {
-                "type": "http.response.start",
-                "status": 413,
-                "headers": [
-                    (b"content-type", b"application/problem+json"),
-                    (b"content-length", str(len(body)).encode()),
-                ],
-            }
+        await send_problem(
+            send, scope, 413, "Payload too large", self._detail(), "payload_too_large"
         )
-        await send({"type": "http.response.body", "body": body})
 
 
 class _TooLarge(StarletteHTTPException):

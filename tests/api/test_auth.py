@@ -354,7 +354,9 @@ def secured(db_url: str) -> Iterator[tuple[Any, TestClient, dict[str, str]]]:
 
 def state(admin: TestClient) -> Any:
     worlds = admin.get("/api/v1/worlds").json()
-    return worlds, admin.get(f"{W}/tree").json(), admin.get("/api/v1/tokens").json()
+    tree, features = admin.get(f"{W}/tree").json(), admin.get(f"{W}/features").json()
+    measured = admin.get(f"{W}/features/top/measurements").json()
+    return worlds, tree, features, measured, admin.get("/api/v1/tokens").json()
 
 
 # ---------------------------------------------------------------------------------- tests
@@ -370,24 +372,23 @@ def test_every_endpoint_answers_401_403_or_2xx_as_its_role_demands(secured):
     wrong: list[str] = []
     for (method, path), factory in CALLS.items():
         role = POLICY[(method, path)]
-        before = state(admin)
-        for label, client, headers in (
-            ("no token", anonymous, {}),
-            ("a wrong token", anonymous, bearer("rwt_not-a-token")),
-            ("a malformed header", anonymous, {"Authorization": "Basic dXNlcjpwYXNz"}),
+        for label, headers in (
+            ("no token", {}),
+            ("a wrong token", bearer("rwt_not-a-token")),
+            ("a malformed header", {"Authorization": "Basic dXNlcjpwYXNz"}),
         ):
-            status = send(client, method, path, factory(admin), **headers)
-            if status != 401:
-                wrong.append(f"{method} {path} with {label}: {status}, not 401")
+            call = factory(admin)
+            before = state(admin)
+            status = send(anonymous, method, path, call, **headers)
+            if status != 401 or state(admin) != before:
+                wrong.append(f"{method} {path} with {label}: {status}, not a harmless 401")
         for name in ROLES:
             call = factory(admin)
-            expected = "2xx" if Role[name] >= role else "403"
-            if expected == "403":
-                before = state(admin)
+            before = state(admin)
             status = send(anonymous, method, path, call, **bearer(secrets[name]))
-            if expected == "403" and (status != 403 or state(admin) != before):
+            if Role[name] < role and (status != 403 or state(admin) != before):
                 wrong.append(f"{method} {path} as {name}: {status}, not a harmless 403")
-            if expected == "2xx" and not 200 <= status < 300:
+            if Role[name] >= role and not 200 <= status < 300:
                 wrong.append(f"{method} {path} as {name} (needs {role.name}): {status}")
     assert not wrong, "\n".join(wrong)
 
